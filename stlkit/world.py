@@ -1,0 +1,219 @@
+"""The traffic world in the road frame: a straight carriageway and the vehicles on it.
+
+The road frame has x [m] along the driving direction and y [m] to the left of it; lane 0 is the
+rightmost lane. Every reader (highD, the plain CSV) and the traffic generator produce these
+objects, and everything above them (predicates, planner, learning) consumes only these.
+
+Vehicles are stored row-wise (one row per vehicle and sample, sorted by vehicle then sample)
+rather than as dense [N, T] arrays: a 17-minute highD recording has ~1 000 vehicles over 22 500
+frames, but each vehicle is on the road for only ~15 s, so a dense layout would be ~60x larger than
+the data. `Traffic.window` cuts out the dense [N, T] arrays of a time window when they are needed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+SIGN_KINDS = ("no_overtaking", "no_overtaking_end")
+
+#: The per-row kinematic channels of `Traffic`, in road-frame units.
+CHANNELS = ("x", "y", "vx", "vy", "ax", "ay", "heading")
+
+
+@dataclass(frozen=True)
+class Sign:
+    """A traffic sign beside the road at road-frame position `x` [m]."""
+
+    kind: str  # one of SIGN_KINDS
+    x: float  # [m]
+
+    def __post_init__(self) -> None:
+        if self.kind not in SIGN_KINDS:
+            raise ValueError(f"unknown sign kind {self.kind!r}, expected one of {SIGN_KINDS}")
+
+
+@dataclass(frozen=True)
+class Road:
+    """A straight multi-lane carriageway.
+
+    `lane_bounds[i]` and `lane_bounds[i + 1]` are the right and left bound [m] of lane i, so the
+    bounds increase strictly and there are len(lane_bounds) - 1 lanes.
+    """
+
+    lane_bounds: tuple[float, ...]  # (L + 1,) [m], increasing; lane i is [b[i], b[i+1]]
+    x_min: float  # [m] start of the section
+    x_max: float  # [m] end of the section
+    signs: tuple[Sign, ...] = ()
+    speed_limit: float | None = None  # [m/s], None when there is none
+
+    def __post_init__(self) -> None:
+        b = np.asarray(self.lane_bounds, dtype=float)
+        if b.ndim != 1 or len(b) < 2 or not np.all(np.diff(b) > 0):
+            raise ValueError(f"lane bounds must be at least two strictly increasing values, got {self.lane_bounds}")
+        if not self.x_max > self.x_min:
+            raise ValueError(f"road section must have x_max > x_min, got [{self.x_min}, {self.x_max}]")
+
+    @property
+    def num_lanes(self) -> int:
+        return len(self.lane_bounds) - 1
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """Lane bounds as an array, shape (L + 1,) [m]."""
+        return np.asarray(self.lane_bounds, dtype=float)
+
+    @property
+    def centres(self) -> np.ndarray:
+        """Lane centre lines, shape (L,) [m]."""
+        b = self.bounds
+        return 0.5 * (b[:-1] + b[1:])
+
+    def lane_of(self, y: np.ndarray) -> np.ndarray:
+        """Index of the lane that contains each y [m]; -1 right of the road, L left of it."""
+        return np.searchsorted(self.bounds, np.asarray(y, dtype=float), side="right") - 1
+
+    def with_signs(self, signs: tuple[Sign, ...]) -> Road:
+        return Road(self.lane_bounds, self.x_min, self.x_max, tuple(signs), self.speed_limit)
+
+
+@dataclass(frozen=True)
+class Dense:
+    """Dense arrays of a set of vehicles over a time window; NaN where a vehicle is absent.
+
+    Every channel has shape (N, T). `t0` is the sample index of column 0 in the `Traffic` it
+    was cut from.
+    """
+
+    ids: np.ndarray  # (N,) int64
+    t0: int
+    x: np.ndarray  # (N, T) [m] centre
+    y: np.ndarray  # (N, T) [m] centre
+    vx: np.ndarray  # (N, T) [m/s]
+    vy: np.ndarray  # (N, T) [m/s]
+    ax: np.ndarray  # (N, T) [m/s²]
+    ay: np.ndarray  # (N, T) [m/s²]
+    heading: np.ndarray  # (N, T) [rad]
+    length: np.ndarray  # (N,) [m]
+    width: np.ndarray  # (N,) [m]
+    present: np.ndarray  # (N, T) bool
+
+
+@dataclass(frozen=True)
+class Traffic:
+    """The vehicles of a scenario, one row per vehicle and sample.
+
+    Rows of vehicle k are `offsets[k]:offsets[k+1]`; they cover the consecutive samples
+    `start[k] .. start[k] + count[k] - 1` of the scenario's time axis (sample s is at time s*dt).
+    """
+
+    dt: float  # [s] sample period
+    ids: np.ndarray  # (N,) int64 vehicle ids, unique
+    start: np.ndarray  # (N,) int64 first sample of each vehicle
+    offsets: np.ndarray  # (N + 1,) int64 row offsets
+    x: np.ndarray  # (R,) [m] centre
+    y: np.ndarray  # (R,) [m] centre
+    vx: np.ndarray  # (R,) [m/s]
+    vy: np.ndarray  # (R,) [m/s]
+    ax: np.ndarray  # (R,) [m/s²]
+    ay: np.ndarray  # (R,) [m/s²]
+    heading: np.ndarray  # (R,) [rad]
+    length: np.ndarray  # (N,) [m] extent along the vehicle's heading
+    width: np.ndarray  # (N,) [m]
+    vehicle_class: np.ndarray  # (N,) str, "Car" or "Truck" in highD
+
+    @property
+    def num_vehicles(self) -> int:
+        return len(self.ids)
+
+    @property
+    def count(self) -> np.ndarray:
+        """Samples per vehicle, shape (N,)."""
+        return np.diff(self.offsets)
+
+    @property
+    def end(self) -> np.ndarray:
+        """One past the last sample of each vehicle, shape (N,)."""
+        return self.start + self.count
+
+    @property
+    def num_samples(self) -> int:
+        """Length of the scenario's time axis: one past the last sample of any vehicle."""
+        return int(self.end.max()) if len(self.ids) else 0
+
+    @property
+    def row_vehicle(self) -> np.ndarray:
+        """Vehicle index k of every row, shape (R,)."""
+        return np.repeat(np.arange(len(self.ids)), self.count)
+
+    @property
+    def row_sample(self) -> np.ndarray:
+        """Sample index of every row, shape (R,)."""
+        k = self.row_vehicle
+        return self.start[k] + (np.arange(len(k)) - self.offsets[k])
+
+    def index_of(self, vehicle_id: int) -> int:
+        """Position k of a vehicle id; KeyError when it is not in the traffic."""
+        hit = np.flatnonzero(self.ids == vehicle_id)
+        if len(hit) == 0:
+            raise KeyError(vehicle_id)
+        return int(hit[0])
+
+    def window(self, t0: int, t1: int, vehicles: np.ndarray | None = None) -> Dense:
+        """Dense (N, T) arrays of samples t0 .. t1-1 for the given vehicle indices (all by default)."""
+        ks = np.arange(len(self.ids)) if vehicles is None else np.asarray(vehicles, dtype=np.int64)
+        T = max(int(t1) - int(t0), 0)
+        lo = np.clip(self.start[ks], t0, t1)  # (N,) first sample inside the window
+        hi = np.clip(self.end[ks], t0, t1)
+        n = np.maximum(hi - lo, 0)
+        slot = np.repeat(np.arange(len(ks)), n)  # (r,) row of the dense array
+        first = np.repeat(lo, n)
+        within = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        col = first + within - t0  # (r,) column of the dense array
+        rows = self.offsets[ks][slot] + (first - self.start[ks][slot]) + within
+        present = np.zeros((len(ks), T), dtype=bool)
+        present[slot, col] = True
+        out = {}
+        for name in CHANNELS:
+            a = np.full((len(ks), T), np.nan)
+            a[slot, col] = getattr(self, name)[rows]
+            out[name] = a
+        return Dense(ids=self.ids[ks], t0=int(t0), length=self.length[ks], width=self.width[ks], present=present, **out)
+
+    @staticmethod
+    def from_dense(dt: float, ids: np.ndarray, present: np.ndarray, length: np.ndarray, width: np.ndarray,
+                   vehicle_class: np.ndarray | None = None, **channels: np.ndarray) -> Traffic:
+        """Build Traffic from dense (N, T) channels and a presence mask.
+
+        Each vehicle's present samples must be consecutive; absent samples are dropped.
+        """
+        present = np.asarray(present, dtype=bool)
+        N, T = present.shape
+        count = present.sum(axis=1)
+        start = np.where(count > 0, present.argmax(axis=1), 0)
+        idx = np.arange(T)
+        span_ok = ((idx >= start[:, None]) & (idx < (start + count)[:, None])) == present
+        if not span_ok.all():
+            bad = int(np.flatnonzero(~span_ok.all(axis=1))[0])
+            raise ValueError(f"vehicle {ids[bad]} is present on samples that are not consecutive")
+        offsets = np.concatenate([[0], np.cumsum(count)]).astype(np.int64)
+        rows = {name: np.asarray(channels[name], dtype=float)[present] for name in CHANNELS}
+        vclass = np.asarray(vehicle_class if vehicle_class is not None else ["Car"] * N, dtype=object)
+        return Traffic(dt=float(dt), ids=np.asarray(ids, dtype=np.int64), start=start.astype(np.int64),
+                       offsets=offsets, length=np.asarray(length, float), width=np.asarray(width, float),
+                       vehicle_class=vclass, **rows)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A road, the traffic on it, and where it came from.
+
+    `source` holds what a writer needs to reproduce the original file (for highD: the
+    recordingMeta fields, the driving direction and the transform into the road frame).
+    """
+
+    road: Road
+    traffic: Traffic
+    source: dict[str, Any] = field(default_factory=dict)
