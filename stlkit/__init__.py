@@ -1,0 +1,33 @@
+"""stlkit: signal temporal logic for traffic rules.
+
+The core (`parse_formula`, `compile_formula`, `robustness`) knows nothing of traffic; the traffic
+world (`load_rules`, `check`, the highD readers) builds on it. Importing stlkit loads neither
+torch nor matplotlib.
+"""
+
+from stlkit.compile import Evaluator, compile_formula, robustness
+from stlkit.errors import (DataError, RuleBookError, StlError, StlNameError, StlSyntaxError, StlTypeError,
+                           TraceError, UsageError)
+from stlkit.parser import parse_declarations, parse_formula
+from stlkit.registry import PredicateSpec, Registry, Trace
+from stlkit.syntax import unparse
+
+__all__ = [
+    "parse_formula", "parse_declarations", "unparse", "compile_formula", "robustness", "Evaluator",
+    "Registry", "PredicateSpec", "Trace", "load_rules", "check",
+    "StlError", "StlSyntaxError", "StlNameError", "StlTypeError", "RuleBookError", "TraceError", "DataError",
+    "UsageError",
+]
+
+
+def __getattr__(name):
+    # The rule book and the traffic monitor import the traffic world; load them on first use.
+    if name == "load_rules":
+        from stlkit.program import load_rules
+
+        return load_rules
+    if name == "check":
+        from stlkit.monitor import check
+
+        return check
+    raise AttributeError(f"module 'stlkit' has no attribute {name!r}")

@@ -1,0 +1,286 @@
+"""Compile a formula once into a closure that maps a trace to robustness at every sample.
+
+Arrays have time last and any leading batch axes. Each quantified variable is an axis of its
+own, just before time, which its quantifier reduces; everything under k quantifiers has shape
+(*batch, N1 | 1, ..., Nk | 1, T). Defs are expanded here, by compiling their bodies with their
+parameters bound to the caller's vehicles. Interval bounds become sample counts here, so a bound
+that is not a whole multiple of dt is reported here.
+
+Absent vehicles are NaN. Quantifiers skip them; temporal operators skip NaN samples as if they
+were outside the window, and give NaN only where a window holds samples but none of them was
+observed (so an absent vehicle never satisfies a formula vacuously).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from stlkit import syntax as s
+from stlkit import windows as w
+from stlkit.errors import StlError, StlTypeError, TraceError
+from stlkit.registry import NUMBER, Context, Registry, Trace
+from stlkit.semantics import EGO, Names, bound_value, check_formula
+
+Fn = Callable[[Context], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Env:
+    names: Names
+    dt: float
+    vars: Mapping[str, int | None]  # variable -> vehicle axis (1-based), None for the ego
+    depth: int = 0
+
+
+def samples(node, bound: s.Bound, env: Env) -> int | None:
+    """A bound [s] as a whole number of samples; None for inf."""
+    seconds = bound_value(bound, env.names, node)
+    if math.isinf(seconds):
+        return None
+    k = seconds / env.dt
+    if abs(k - round(k)) > 1e-9 * max(1.0, abs(k)):
+        span = node.span
+        raise StlTypeError(f"interval bound {s.number(seconds)} s is not a whole multiple of dt = "
+                           f"{s.number(env.dt)} s ({k:.6g} samples)", line=span and span.line,
+                           column=span and span.column)
+    return int(round(k))
+
+
+@dataclass(frozen=True)
+class Evaluator:
+    """A compiled formula: call it with a `Trace` (or a dict of signal arrays) to get robustness."""
+
+    formula: s.Formula
+    dt: float
+    params: Mapping[str, float]
+    _fn: Fn = field(repr=False)
+
+    def __call__(self, trace: Trace | Mapping[str, np.ndarray]) -> np.ndarray:
+        if not isinstance(trace, Trace):
+            trace = Trace(trace)
+        out = np.asarray(self._fn(Context(trace, self.params)), dtype=float)
+        return np.broadcast_to(out, _batch_shape(trace) + (trace.length,)).copy()
+
+
+def _batch_shape(trace: Trace) -> tuple[int, ...]:
+    shapes = [v.shape[:-1] for v in trace.signals.values()] + [v.shape[:-2] for v in trace.others.values()]
+    try:
+        return np.broadcast_shapes(*shapes) if shapes else ()
+    except ValueError:
+        raise TraceError(f"signals have batch shapes that do not broadcast: {sorted(set(shapes))}") from None
+
+
+def compile_formula(formula: s.Formula | str, dt: float, *, registry: Registry | None = None,
+                    params: Mapping[str, float] | None = None, defs: Mapping[str, s.Def] | None = None,
+                    signals=None, check: bool = True) -> Evaluator:
+    """Check `formula` and compile it for traces sampled every `dt` seconds."""
+    if isinstance(formula, str):
+        from stlkit.parser import parse_formula
+
+        text = formula
+        try:
+            return compile_formula(parse_formula(text), dt, registry=registry, params=params, defs=defs,
+                                   signals=signals, check=check)
+        except StlError as err:
+            raise err.located(text=text) from None
+    if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
+        raise StlTypeError(f"dt must be a positive number of seconds, got {dt!r}")
+    registry = registry or Registry()
+    all_params = {**registry.default_params(), **(params or {})}
+    names = Names(registry, all_params, dict(defs or {}), signals)
+    if check:
+        check_formula(formula, names)
+    fn = _compile(formula, Env(names, float(dt), {EGO: None}))
+    return Evaluator(formula, float(dt), all_params, fn)
+
+
+# --------------------------------------------------------------------------- nodes
+
+
+def _compile(f: s.Formula, env: Env) -> Fn:
+    match f:
+        case s.Const(value):
+            fill = np.inf if value else -np.inf
+            return lambda ctx: np.full((1,) * env.depth + (ctx.trace.length,), fill)
+        case s.Compare(left, op, right):
+            lhs, rhs = _expr(left, env), _expr(right, env)
+            sub = (lambda a, b: a - b) if op in (">", ">=") else (lambda a, b: b - a)
+            return lambda ctx: _with_time(sub(lhs(ctx), rhs(ctx)), ctx, env)
+        case s.Call():
+            return _call(f, env)
+        case s.Not(child):
+            c = _compile(child, env)
+            return lambda ctx: -c(ctx)
+        case s.And(l, r) | s.Or(l, r) | s.Implies(l, r) | s.Iff(l, r):
+            return _binary(f, _compile(l, env), _compile(r, env))
+        case s.Always() | s.Eventually() | s.Historically() | s.Once():
+            return _windowed(f, _compile(f.child, env), samples(f, f.lo, env), samples(f, f.hi, env))
+        case s.Previous(child):
+            c = _compile(child, env)
+            return lambda ctx: w.shift(c(ctx), -1, np.inf)
+        case s.Next(child):
+            c = _compile(child, env)
+            return lambda ctx: w.shift(c(ctx), 1, np.inf)
+        case s.Until() | s.Since():
+            return _until(f, _compile(f.left, env), _compile(f.right, env), samples(f, f.lo, env),
+                          samples(f, f.hi, env))
+        case s.Forall() | s.Exists():
+            return _quantifier(f, env)
+    raise TypeError(f"not a formula: {f!r}")
+
+
+def _with_time(a, ctx: Context, env: Env) -> np.ndarray:
+    """Give constant results their vehicle and time axes, so every node returns (..., T)."""
+    a = np.asarray(a, dtype=float)
+    if a.ndim < env.depth + 1:
+        a = np.broadcast_to(a, (1,) * env.depth + (ctx.trace.length,))
+    return a
+
+
+def _expr(e: s.Expr, env: Env) -> Fn:
+    match e:
+        case s.Num(value):
+            return lambda ctx: value
+        case s.Signal(name):
+            if name in env.names.params:
+                value = float(env.names.params[name])
+                return lambda ctx: value
+            return lambda ctx: ctx.trace.signal(name, env.depth)
+        case s.Neg(child):
+            c = _expr(child, env)
+            return lambda ctx: -c(ctx)
+        case s.BinOp(op, left, right):
+            a, b = _expr(left, env), _expr(right, env)
+            ops = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}
+            fn = ops[op]
+            if op == "/":
+                def divide(ctx):
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        return fn(a(ctx), b(ctx))
+                return divide
+            return lambda ctx: fn(a(ctx), b(ctx))
+    raise TypeError(f"not an expression: {e!r}")
+
+
+def _binary(f: s.Formula, a: Fn, b: Fn) -> Fn:
+    match f:
+        case s.And():
+            return lambda ctx: np.minimum(a(ctx), b(ctx))
+        case s.Or():
+            return lambda ctx: np.maximum(a(ctx), b(ctx))
+        case s.Implies():
+            return lambda ctx: np.maximum(-a(ctx), b(ctx))
+        case s.Iff():
+            def iff(ctx):
+                x, y = a(ctx), b(ctx)
+                return np.minimum(np.maximum(-x, y), np.maximum(-y, x))
+            return iff
+    raise TypeError(f)
+
+
+def _nonempty(T: int, lo: int, past: bool) -> np.ndarray:
+    """(T,) which samples have a window that is not empty after clipping to the trace."""
+    t = np.arange(T)
+    return t - lo >= 0 if past else t + lo <= T - 1
+
+
+def _observed_mask(valid: np.ndarray, lo: int, hi: int | None, past: bool) -> np.ndarray:
+    """Where a non-empty window holds no observed sample (the result there is NaN)."""
+    T = valid.shape[-1]
+    v = valid[..., ::-1] if past else valid
+    count = w.window_count(v, lo, hi)
+    if past:
+        count = count[..., ::-1]
+    return (count == 0) & _nonempty(T, lo, past)
+
+
+def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None) -> Fn:
+    is_min = isinstance(f, (s.Always, s.Historically))
+    past = isinstance(f, (s.Historically, s.Once))
+    reduce = w.future_min if is_min else w.future_max
+    identity = np.inf if is_min else -np.inf
+
+    def run(x: np.ndarray) -> np.ndarray:
+        return w.past(reduce, x, lo, hi) if past else reduce(x, lo, hi)
+
+    def evaluate(ctx):
+        x = child(ctx)
+        nan = np.isnan(x)
+        if not nan.any():
+            return run(x)
+        out = run(np.where(nan, identity, x))
+        out[_observed_mask(~nan, lo, hi, past)] = np.nan
+        return out
+
+    return evaluate
+
+
+def _until(f: s.Formula, left: Fn, right: Fn, lo: int, hi: int | None) -> Fn:
+    op = w.since if isinstance(f, s.Since) else w.until
+    past = isinstance(f, s.Since)
+
+    def evaluate(ctx):
+        phi, psi = np.broadcast_arrays(left(ctx), right(ctx))
+        missing = np.isnan(psi)
+        out = op(np.where(np.isnan(phi), np.inf, phi), np.where(missing, -np.inf, psi), lo, hi)
+        if missing.any():
+            out[_observed_mask(~missing, lo, hi, past)] = np.nan
+        return out
+
+    return evaluate
+
+
+def _quantifier(f: s.Forall | s.Exists, env: Env) -> Fn:
+    axis = env.depth + 1
+    inner = Env(env.names, env.dt, {**env.vars, f.var: axis}, axis)
+    body = _compile(f.body, inner)
+    n = f.at_least if isinstance(f, s.Exists) else 1
+    identity = np.inf if isinstance(f, s.Forall) else -np.inf
+
+    def evaluate(ctx):
+        present = ctx.trace.presence(axis, axis)  # (*batch, 1.., N, T)
+        values = np.where(present, body(ctx), np.nan)
+        values = np.where(np.isnan(values), identity, values)
+        if isinstance(f, s.Forall):
+            return values.min(axis=-2, initial=np.inf)
+        N = values.shape[-2]
+        if n == 1:
+            return values.max(axis=-2, initial=-np.inf)
+        if N < n:
+            return np.full(values.shape[:-2] + values.shape[-1:], -np.inf)
+        return np.partition(values, N - n, axis=-2)[..., N - n, :]
+
+    return evaluate
+
+
+def _call(f: s.Call, env: Env) -> Fn:
+    names = env.names
+    if f.name in names.defs:
+        d = names.defs[f.name]
+        bindings = {p: env.vars[a.name] for p, a in zip(d.params, f.args)}
+        body = _compile(d.body, Env(names, env.dt, {EGO: None, **bindings}, env.depth))
+        return body
+    spec = names.registry.predicates[f.name]
+    args: list = []
+    for kind, a in zip(spec.kinds, f.args):
+        if kind == NUMBER:
+            args.append(float(a.value) if isinstance(a, s.Num) else float(names.params[a.name]))
+        else:
+            args.append(env.vars[a.name])
+    depth = env.depth
+
+    def evaluate(ctx):
+        values = [a if isinstance(a, float) else ctx.trace.view(a, depth) for a in args]
+        return _with_time(spec.fn(ctx, *values), ctx, env)
+
+    return evaluate
+
+
+def robustness(formula: s.Formula | str, signals: Trace | Mapping[str, np.ndarray], dt: float,
+               **options) -> np.ndarray:
+    """Robustness of `formula` at every sample of `signals` (arrays with time last)."""
+    return compile_formula(formula, dt, **options)(signals)

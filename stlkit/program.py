@@ -1,0 +1,206 @@
+"""Rule files as a whole: params, defs, rules and rule books, with includes resolved.
+
+`load_rules(path)` reads a file (or every `.stl` file of a folder), follows `include`s relative
+to the including file, and checks every declaration before anything is evaluated. The result,
+a `RuleSet`, compiles any of its rules for a given dt and predicate registry.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+from stlkit import syntax as s
+from stlkit.compile import Evaluator, compile_formula
+from stlkit.errors import RuleBookError, StlError, StlNameError
+from stlkit.parser import parse_declarations
+from stlkit.registry import Registry
+from stlkit.semantics import Names, check_def, check_formula, suggest
+
+
+@dataclass(frozen=True)
+class RuleBook:
+    """Rules in priority order: `ranks[0]` holds the most important rule(s); rules in one rank are equal."""
+
+    name: str
+    ranks: tuple[tuple[str, ...], ...]
+
+    @property
+    def rules(self) -> tuple[str, ...]:
+        return tuple(r for rank in self.ranks for r in rank)
+
+    def __str__(self) -> str:
+        return s.unparse_decl(s.RuleBookDecl(self.name, self.ranks))
+
+
+@dataclass
+class RuleSet:
+    params: dict[str, s.Param] = field(default_factory=dict)
+    defs: dict[str, s.Def] = field(default_factory=dict)
+    rules: dict[str, s.Rule] = field(default_factory=dict)
+    rulebooks: dict[str, RuleBook] = field(default_factory=dict)
+    files: list[str] = field(default_factory=list)
+    origin: dict[str, str] = field(default_factory=dict)  # declaration name -> file it came from
+
+    def param_values(self, overrides: Mapping[str, float] | None = None) -> dict[str, float]:
+        values = {name: p.value for name, p in self.params.items()}
+        for name, value in (overrides or {}).items():
+            if name not in values:
+                raise StlNameError(f"unknown param {name!r}{suggest(name, values)}")
+            values[name] = float(value)
+        return values
+
+    def names(self, registry: Registry, overrides: Mapping[str, float] | None = None) -> Names:
+        return Names(registry, {**registry.default_params(), **self.param_values(overrides)}, self.defs)
+
+    def check(self, registry: Registry) -> None:
+        """Check every def, rule and rule book; raises the first error, located in its file."""
+        names = self.names(registry)
+        for d in self.defs.values():
+            self._located(lambda: check_def(d, names), d.name)
+        for r in self.rules.values():
+            self._located(lambda: check_formula(r.body, names), r.name)
+
+    def _located(self, run, name: str) -> None:
+        try:
+            run()
+        except StlError as err:
+            file = self.origin.get(name)
+            raise err.located(file=file, text=_read(file) if file else None) from None
+
+    def compile(self, rule: str, dt: float, registry: Registry,
+                overrides: Mapping[str, float] | None = None) -> Evaluator:
+        """The evaluator of a rule's formula for traces sampled every dt seconds."""
+        if rule not in self.rules:
+            raise StlNameError(f"unknown rule {rule!r}{suggest(rule, self.rules)}; the rules are "
+                               f"{', '.join(self.rules) or 'none'}")
+        names = self.names(registry, overrides)
+        body = self.rules[rule].body
+        result: list[Evaluator] = []
+        self._located(lambda: result.append(compile_formula(body, dt, registry=registry, params=names.params,
+                                                            defs=self.defs)), rule)
+        return result[0]
+
+    def rulebook(self, name: str | None = None) -> RuleBook:
+        if name is None:
+            if not self.rulebooks:
+                raise RuleBookError("the rule files declare no rule book")
+            return next(iter(self.rulebooks.values()))
+        if name not in self.rulebooks:
+            raise RuleBookError(f"unknown rule book {name!r}{suggest(name, self.rulebooks)}")
+        return self.rulebooks[name]
+
+    def unparse(self) -> str:
+        """The normalised text of every declaration, includes resolved."""
+        decls = list(self.params.values()) + list(self.defs.values()) + list(self.rules.values())
+        text = [s.unparse_decl(d) for d in decls] + [str(b) for b in self.rulebooks.values()]
+        return "\n".join(text) + "\n"
+
+
+def _read(path: str) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError:
+        return ""
+
+
+def _load_file(path: Path, rs: RuleSet, stack: tuple[Path, ...]) -> None:
+    path = path.resolve()
+    if path in stack:
+        chain = " -> ".join(p.name for p in stack + (path,))
+        raise StlNameError(f"include cycle: {chain}", file=str(stack[-1]))
+    if str(path) in rs.files:
+        return  # already included through another file
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise StlNameError("rule file not found", file=str(path)) from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise StlNameError(f"cannot read rule file: {err}", file=str(path)) from None
+    rs.files.append(str(path))
+    display = str(path)
+    for decl in parse_declarations(text, file=display):
+        def fail(message: str, node=decl, cls=StlNameError) -> StlError:
+            span = node.span
+            return cls(message, file=display, line=span and span.line, column=span and span.column, text=text)
+
+        match decl:
+            case s.Include(target):
+                _load_file(path.parent / target, rs, stack + (path,))
+                continue
+            case s.Param(name, value, unit):
+                table = rs.params
+                if not math.isfinite(value):
+                    raise fail(f"param {name} must be a finite number")
+            case s.Def(name):
+                table = rs.defs
+            case s.Rule(name):
+                table = rs.rules
+            case s.RuleBookDecl(name, ranks):
+                table = rs.rulebooks
+                decl = _rulebook(decl, fail)
+        if name in rs.params or name in rs.defs or name in rs.rules or name in rs.rulebooks:
+            where = rs.origin.get(name, display)
+            raise fail(f"{name!r} is declared twice (first in {Path(where).name})")
+        table[name] = decl
+        rs.origin[name] = display
+
+
+def _rulebook(decl: s.RuleBookDecl, fail) -> RuleBook:
+    seen: dict[str, int] = {}
+    for i, rank in enumerate(decl.ranks):
+        for rule in rank:
+            if rule in seen:
+                how = "twice in one rank" if seen[rule] == i else f"at rank {seen[rule] + 1} and at rank {i + 1}"
+                raise fail(f"rule book {decl.name} has a cycle: {rule} appears {how}, so it would rank "
+                           "above itself", cls=RuleBookError)
+            seen[rule] = i
+    return RuleBook(decl.name, decl.ranks)
+
+
+def _check_rulebooks(rs: RuleSet) -> None:
+    for book in rs.rulebooks.values():
+        for rule in book.rules:
+            if rule not in rs.rules:
+                file = rs.origin[book.name]
+                raise RuleBookError(f"rule book {book.name} names unknown rule {rule!r}"
+                                    f"{suggest(rule, rs.rules)}", file=file)
+
+
+def builtin_rules_dir() -> Path:
+    from importlib.resources import files
+
+    return Path(str(files("stlkit.rules")))
+
+
+def load_rules(path: str | Path | None = None, registry: Registry | None = None) -> RuleSet:
+    """Read and check a rule file or a folder of them; the built-in interstate rules by default.
+
+    With no registry given, the traffic predicates are used.
+    """
+    path = Path(path) if path is not None else builtin_rules_dir()
+    rs = RuleSet()
+    if path.is_dir():
+        files = sorted(path.glob("*.stl"))
+        if not files:
+            raise StlNameError("the folder holds no .stl rule files", file=str(path))
+        for f in files:
+            _load_file(f, rs, ())
+    else:
+        _load_file(path, rs, ())
+    _check_rulebooks(rs)
+    if registry is None:
+        registry = default_registry()
+    rs.check(registry)
+    return rs
+
+
+def default_registry() -> Registry:
+    """The traffic predicates when the traffic world is installed, else the bare core."""
+    try:
+        from stlkit.predicates import REGISTRY
+    except ImportError:
+        return Registry()
+    return REGISTRY

@@ -1,0 +1,175 @@
+"""The textbook robustness semantics, one sample at a time, written from the language reference.
+
+Slow on purpose: the compiled evaluator is checked against this. It works on one unbatched trace:
+ego signals (T,), other vehicles (N, T) with NaN where absent, and a predicate registry whose
+functions are evaluated on scalars wrapped as 1-element arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from stlkit import syntax as s
+from stlkit.registry import NUMBER, Context, Trace
+
+INF = math.inf
+
+
+class _ScalarView:
+    """One vehicle at one sample, attributes as 1-element arrays (so predicates run unchanged)."""
+
+    def __init__(self, values):
+        self._values = values
+
+    def __getitem__(self, name):
+        return np.array([self._values[name]])
+
+    __getattr__ = __getitem__
+
+    is_ego = False
+
+
+def _nanless(values, pick, empty):
+    vals = [v for v in values if not math.isnan(v)]
+    return pick(vals) if vals else empty
+
+
+class Reference:
+    def __init__(self, signals, others=None, present=None, dt=1.0, registry=None, params=None, defs=None,
+                 context=None):
+        self.signals = {k: np.asarray(v, float) for k, v in signals.items()}
+        self.others = {k: np.asarray(v, float) for k, v in (others or {}).items()}
+        self.present = present if present is not None else (
+            ~np.isnan(next(iter(self.others.values()))) if self.others else None)
+        self.T = len(next(iter(self.signals.values())))
+        self.N = self.present.shape[0] if self.present is not None else 0
+        self.dt = dt
+        self.registry = registry
+        self.params = dict(params or {})
+        if registry is not None:
+            self.params = {**registry.default_params(), **self.params}
+        self.defs = dict(defs or {})
+        self.context = context
+
+    def k(self, b) -> float:
+        if isinstance(b, str):
+            b = self.params[b]
+        return INF if math.isinf(b) else int(round(b / self.dt))
+
+    def rho(self, f, t: int, env: dict) -> float:
+        """Robustness of f at sample t; env maps variables to vehicle indices (None = ego)."""
+        T = self.T
+        match f:
+            case s.Const(value):
+                return INF if value else -INF
+            case s.Compare(left, op, right):
+                a, b = self.expr(left, t), self.expr(right, t)
+                return a - b if op in (">", ">=") else b - a
+            case s.Call(name, args):
+                if name in self.defs:
+                    d = self.defs[name]
+                    inner = {"ego": None, **{p: env[a.name] for p, a in zip(d.params, args)}}
+                    return self.rho(d.body, t, inner)
+                spec = self.registry.predicates[name]
+                values = []
+                for kind, a in zip(spec.kinds, args):
+                    if kind == NUMBER:
+                        values.append(float(a.value) if isinstance(a, s.Num) else float(self.params[a.name]))
+                    else:
+                        values.append(self.vehicle(env[a.name], t))
+                trace = Trace({k: v[..., t:t + 1] for k, v in self.signals.items()}, context=self.context)
+                return float(np.asarray(spec.fn(Context(trace, self.params), *values)).reshape(-1)[0])
+            case s.Not(c):
+                return -self.rho(c, t, env)
+            case s.And(l, r):
+                return _nanmin2(self.rho(l, t, env), self.rho(r, t, env))
+            case s.Or(l, r):
+                return _nanmax2(self.rho(l, t, env), self.rho(r, t, env))
+            case s.Implies(l, r):
+                return _nanmax2(-self.rho(l, t, env), self.rho(r, t, env))
+            case s.Iff(l, r):
+                a, b = self.rho(l, t, env), self.rho(r, t, env)
+                return _nanmin2(_nanmax2(-a, b), _nanmax2(-b, a))
+            case s.Always(lo, hi, c) | s.Eventually(lo, hi, c):
+                a, b = self.k(lo), self.k(hi)
+                window = range(t + a, min(t + b, T - 1) + 1) if t + a <= T - 1 else range(0)
+                return self.window(f, [self.rho(c, u, env) for u in window], isinstance(f, s.Always))
+            case s.Historically(lo, hi, c) | s.Once(lo, hi, c):
+                a, b = self.k(lo), self.k(hi)
+                window = range(max(t - b, 0), t - a + 1) if t - a >= 0 else range(0)
+                return self.window(f, [self.rho(c, u, env) for u in window], isinstance(f, s.Historically))
+            case s.Previous(c):
+                return self.rho(c, t - 1, env) if t >= 1 else INF
+            case s.Next(c):
+                return self.rho(c, t + 1, env) if t + 1 <= T - 1 else INF
+            case s.Until(lo, hi, l, r):
+                a, b = self.k(lo), self.k(hi)
+                window = range(t + a, min(t + b, T - 1) + 1) if t + a <= T - 1 else range(0)
+                return self.until(l, r, [(u, range(t, u)) for u in window], env)
+            case s.Since(lo, hi, l, r):
+                a, b = self.k(lo), self.k(hi)
+                window = range(max(t - b, 0), t - a + 1) if t - a >= 0 else range(0)
+                return self.until(l, r, [(u, range(u + 1, t + 1)) for u in window], env)
+            case s.Forall(var, body) | s.Exists(var, body):
+                values = [self.rho(body, t, {**env, var: n}) for n in range(self.N) if self.present[n, t]]
+                values = [v for v in values if not math.isnan(v)]
+                if isinstance(f, s.Forall):
+                    return min(values) if values else INF
+                n = f.at_least
+                return sorted(values, reverse=True)[n - 1] if len(values) >= n else -INF
+        raise TypeError(f)
+
+    def window(self, f, values, is_min):
+        if not values:
+            return INF if is_min else -INF
+        vals = [v for v in values if not math.isnan(v)]
+        if not vals:
+            return math.nan
+        return min(vals) if is_min else max(vals)
+
+    def until(self, left, right, candidates, env):
+        if not candidates:
+            return -INF
+        best, observed = -INF, False
+        for u, between in candidates:
+            psi = self.rho(right, u, env)
+            if math.isnan(psi):
+                continue
+            observed = True
+            inner = _nanless([self.rho(left, v, env) for v in between], min, INF)
+            best = max(best, min(psi, inner))
+        return best if observed else math.nan
+
+    def expr(self, e, t):
+        match e:
+            case s.Num(v):
+                return v
+            case s.Signal(name):
+                return float(self.params[name]) if name in self.params else float(self.signals[name][t])
+            case s.Neg(c):
+                return -self.expr(c, t)
+            case s.BinOp(op, l, r):
+                a, b = self.expr(l, t), self.expr(r, t)
+                if op == "/":
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        return float(np.divide(a, b))
+                return {"+": a + b, "-": a - b, "*": a * b}[op]
+        raise TypeError(e)
+
+    def vehicle(self, index, t):
+        if index is None:
+            return _ScalarView({k: v[t] for k, v in self.signals.items()})
+        return _ScalarView({k: v[index, t] for k, v in self.others.items()})
+
+    def trace(self, f) -> np.ndarray:
+        return np.array([self.rho(f, t, {"ego": None}) for t in range(self.T)])
+
+
+def _nanmin2(a, b):
+    return math.nan if math.isnan(a) or math.isnan(b) else min(a, b)
+
+
+def _nanmax2(a, b):
+    return math.nan if math.isnan(a) or math.isnan(b) else max(a, b)
