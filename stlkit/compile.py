@@ -280,6 +280,21 @@ def _call(f: s.Call, env: Env) -> Fn:
     return evaluate
 
 
+def compile_open(formula: s.Formula, dt: float, variables: tuple[str, ...], *, registry: Registry,
+                 params: Mapping[str, float], defs: Mapping[str, s.Def] | None = None) -> Callable[[Trace], np.ndarray]:
+    """Compile a formula whose free `variables` are bound to vehicle axes 1..k, outermost first.
+
+    The result maps a trace to an array (*batch, N | 1, ..., T) with one axis per variable: the
+    formula's value for every choice of vehicles, before any quantifier reduces them. The
+    explanation of a verdict reads which vehicle decided it from here.
+    """
+    names = Names(registry, {**registry.default_params(), **params}, dict(defs or {}))
+    env = Env(names, float(dt), {EGO: None, **{v: i + 1 for i, v in enumerate(variables)}}, len(variables))
+    fn = _compile(formula, env)
+    all_params = names.params
+    return lambda trace: np.asarray(fn(Context(trace, all_params)), dtype=float)
+
+
 def robustness(formula: s.Formula | str, signals: Trace | Mapping[str, np.ndarray], dt: float,
                **options) -> np.ndarray:
     """Robustness of `formula` at every sample of `signals` (arrays with time last)."""

@@ -71,13 +71,13 @@ class RuleSet:
             raise err.located(file=file, text=_read(file) if file else None) from None
 
     def compile(self, rule: str, dt: float, registry: Registry,
-                overrides: Mapping[str, float] | None = None) -> Evaluator:
-        """The evaluator of a rule's formula for traces sampled every dt seconds."""
+                overrides: Mapping[str, float] | None = None, part: s.Formula | None = None) -> Evaluator:
+        """The evaluator of a rule's formula (or of `part` of it) for traces sampled every dt seconds."""
         if rule not in self.rules:
             raise StlNameError(f"unknown rule {rule!r}{suggest(rule, self.rules)}; the rules are "
                                f"{', '.join(self.rules) or 'none'}")
         names = self.names(registry, overrides)
-        body = self.rules[rule].body
+        body = self.rules[rule].body if part is None else part
         result: list[Evaluator] = []
         self._located(lambda: result.append(compile_formula(body, dt, registry=registry, params=names.params,
                                                             defs=self.defs)), rule)

@@ -1,0 +1,1 @@
+"""The built-in traffic rules (`*.stl`), shipped with stlkit as package data."""

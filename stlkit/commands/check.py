@@ -1,0 +1,209 @@
+"""`stlkit check PATH`: which rules every vehicle of a recording broke, when, and because of whom."""
+
+HELP = "check every vehicle of a recording (or a folder of them) against the traffic rules"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("path", metavar="PATH", help="NN_tracks.csv (highD), a plain trajectory .csv, or a folder")
+    p.add_argument("--rules", metavar="FILE_OR_DIR", help="rule file(s); the built-in interstate rules by default")
+    p.add_argument("--rule", action="append", metavar="NAME", help="check only this rule (repeatable)")
+    p.add_argument("--ego", action="append", type=int, metavar="ID", help="check only this vehicle (repeatable)")
+    p.add_argument("--direction", type=int, choices=(1, 2), help="only this highD driving direction")
+    p.add_argument("--no-overtaking", action="append", metavar="X0[:X1]", default=[],
+                   help="a no-overtaking sign at road-frame x = X0 [m], ended by a sign at X1 (repeatable)")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE", default=[], help="override a rule param")
+    p.add_argument("--format", choices=("table", "json"), default="table")
+    p.add_argument("--trace", action="store_true", help="include the robustness at every frame (json)")
+    p.add_argument("--explain", action="store_true",
+                   help="name the vehicle responsible for each violation and the predicate values there")
+    p.add_argument("--plot", metavar="FILE.png", help="plot each rule's robustness over time for the egos")
+    p.add_argument("--top", type=int, default=20, metavar="N", help="violations listed in the table (default 20)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes for a folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def parse_params(items) -> dict:
+    from stlkit.errors import UsageError
+
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise UsageError(f"--param {item!r}: expected NAME=VALUE, e.g. --param t_c=2.0")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--param {item!r}: {value!r} is not a number") from None
+    return out
+
+
+def parse_signs(items) -> list:
+    from stlkit.errors import UsageError
+
+    zones = []
+    for item in items:
+        start, sep, end = item.partition(":")
+        try:
+            zones.append((float(start), float(end) if sep else None))
+        except ValueError:
+            raise UsageError(f"--no-overtaking {item!r}: expected X0 or X0:X1 in metres") from None
+        if sep and zones[-1][1] <= zones[-1][0]:
+            raise UsageError(f"--no-overtaking {item!r}: the end X1 must lie after the sign X0")
+    return zones
+
+
+def with_signs(scenario, zones):
+    """The scenario with the given no-overtaking zones added to its road."""
+    from dataclasses import replace
+
+    from stlkit.errors import UsageError
+    from stlkit.world import Sign
+
+    road = scenario.road
+    signs = list(road.signs)
+    for x0, x1 in zones:
+        for x in (x0,) if x1 is None else (x0, x1):
+            if not road.x_min <= x <= road.x_max:
+                raise UsageError(f"--no-overtaking: x = {x:g} m lies outside the road section "
+                                 f"[{road.x_min:g}, {road.x_max:g}] m")
+        signs.append(Sign("no_overtaking", x0))
+        if x1 is not None:
+            signs.append(Sign("no_overtaking_end", x1))
+    return replace(scenario, road=road.with_signs(tuple(signs)))
+
+
+def check_file(path: str, options: dict) -> dict:
+    """Check one recording file; runs in a worker process for folders."""
+    from stlkit.errors import UsageError
+    from stlkit.monitor import check
+    from stlkit.program import load_rules
+    from stlkit.recordings import read_scenarios
+
+    rules = load_rules(options["rules"]) if options["rules"] else load_rules()
+    scenarios = read_scenarios(path)
+    if options["direction"] is not None:
+        scenarios = [s for s in scenarios if s.source.get("direction") == options["direction"]]
+        if not scenarios:
+            raise UsageError(f"{path}: the recording has no vehicles in driving direction {options['direction']}")
+    egos = options["ego"]
+    if egos:
+        known = {int(i) for s in scenarios for i in s.traffic.ids}
+        unknown = [e for e in egos if e not in known]
+        if unknown:
+            raise UsageError(f"{path}: unknown ego id {unknown[0]}; the recording has {len(known)} vehicles")
+    results = []
+    for scenario in scenarios:
+        scenario = with_signs(scenario, options["zones"])
+        ids = None if not egos else [e for e in egos if e in set(int(i) for i in scenario.traffic.ids)]
+        if ids == []:
+            continue
+        params = dict(options["params"])
+        limit = scenario.source.get("recording_meta", {}).get("speedLimit", -1)
+        if "speed_limit" in rules.params and "speed_limit" not in params and limit and float(limit) > 0:
+            params["speed_limit"] = float(limit)
+        verdicts = check(scenario, rules, ego=ids, rule_names=options["rule"], params=params,
+                         explain=options["explain"])
+        for v in verdicts:
+            item = v.to_json(with_trace=options["trace"] or options["plot"])
+            item["direction"] = scenario.source.get("direction")
+            results.append(item)
+        dt = scenario.traffic.dt
+    return {"source": str(path), "dt": dt if results else None, "results": results}
+
+
+def run(args) -> int:
+    import json
+    import sys
+    from concurrent.futures import ProcessPoolExecutor
+
+    from stlkit.errors import UsageError
+    from stlkit.recordings import recording_files
+
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be at least 1, got {args.jobs}")
+    options = {"rules": args.rules, "rule": args.rule, "ego": args.ego, "direction": args.direction,
+               "zones": parse_signs(args.no_overtaking), "params": parse_params(args.param),
+               "explain": args.explain, "trace": args.trace, "plot": bool(args.plot)}
+    _validate_rules(options)
+    files = [str(f) for f in recording_files(args.path)]
+    show = not args.quiet and sys.stderr.isatty() and len(files) > 1
+    if args.jobs > 1 and len(files) > 1:
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            reports = list(_progress(pool.map(check_file, files, [options] * len(files)), len(files), show))
+    else:
+        reports = [check_file(f, options) for f in _progress(files, len(files), show)]
+    if args.plot:
+        from stlkit.plots import plot_robustness
+
+        plot_robustness(reports, args.plot, egos=args.ego)
+        if not args.trace:
+            for r in reports:
+                for item in r["results"]:
+                    item.pop("frames", None), item.pop("trace", None)
+    if args.format == "json":
+        out = reports[0] if len(reports) == 1 else {"recordings": reports}
+        json.dump(out, sys.stdout, ensure_ascii=False)
+        print()
+    else:
+        for report in reports:
+            print_table(report, args.top, args.explain)
+    violated = any(not item["satisfied"] for r in reports for item in r["results"])
+    return 1 if violated else 0
+
+
+def _validate_rules(options) -> None:
+    """Refuse unknown rules and params before reading any recording."""
+    from stlkit.errors import UsageError
+    from stlkit.monitor import default_rule_names
+    from stlkit.program import load_rules
+    from stlkit.semantics import suggest
+
+    rules = load_rules(options["rules"]) if options["rules"] else load_rules()
+    for name in options["rule"] or []:
+        if name not in rules.rules:
+            raise UsageError(f"unknown rule {name!r}{suggest(name, rules.rules)}; the rules are {', '.join(rules.rules)}")
+    known = set(rules.params)
+    from stlkit.predicates import REGISTRY
+
+    known |= set(REGISTRY.default_params())
+    for name in options["params"]:
+        if name not in known:
+            raise UsageError(f"unknown param {name!r}{suggest(name, known)}; the params are {', '.join(sorted(known))}")
+    options["rule"] = options["rule"] or default_rule_names(rules)
+
+
+def _progress(items, total: int, show: bool):
+    if not show:
+        return items
+    from tqdm import tqdm
+
+    return tqdm(items, total=total, unit="recording", file=__import__("sys").stderr)
+
+
+def print_table(report: dict, top: int, explain: bool) -> None:
+    results = report["results"]
+    egos = {(r["direction"], r["ego"]) for r in results}
+    print(f"{report['source']}: {len(egos)} vehicles checked")
+    rules = list(dict.fromkeys(r["rule"] for r in results))
+    print(f"  {'rule':<8} {'violated':>8} {'of':>6}  worst")
+    for rule in rules:
+        mine = [r for r in results if r["rule"] == rule]
+        bad = [r for r in mine if not r["satisfied"]]
+        worst = min(mine, key=lambda r: r["robustness"] if r["robustness"] is not None else 0.0)
+        note = (f"{worst['robustness']:+.4f} (ego {worst['ego']}, frame {worst['first_violation_frame']})"
+                if bad else f"{worst['robustness']:+.4f} (ego {worst['ego']})")
+        print(f"  {rule:<8} {len(bad):>8} {len(mine):>6}  {note}")
+    bad = sorted((r for r in results if not r["satisfied"]), key=lambda r: r["robustness"])
+    if not bad:
+        return
+    print(f"  violations, worst first ({min(top, len(bad))} of {len(bad)}):")
+    print(f"    {'ego':>6} {'rule':<6} {'robustness':>10} {'frame':>7} {'t [s]':>8}" + ("  because of" if explain else ""))
+    for r in bad[:top]:
+        line = f"    {r['ego']:>6} {r['rule']:<6} {r['robustness']:>+10.4f} {r['first_violation_frame']:>7} " \
+               f"{r['first_violation_s']:>8.2f}"
+        culprit = r.get("culprit")
+        if explain and culprit:
+            who = f"vehicle {culprit['vehicle']}" if culprit["vehicle"] is not None else "-"
+            values = ", ".join(f"{k} = {v:+.4f}" for k, v in culprit["predicates"].items() if v is not None)
+            line += f"  {who}: {values}"
+        print(line)

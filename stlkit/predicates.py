@@ -1,0 +1,210 @@
+"""The traffic predicates of the interstate rules, as vectorised functions over vehicle views.
+
+Definitions follow the CommonRoad traffic-rule monitor, specialised to a straight road in the
+road frame (x forward, y left). Each returns scaled robustness in [-1, 1]: the raw value divided
+by the scale of its kind and clipped. A vehicle occupies its bounding box, whose half extents
+along x and y are the signals `hx`, `hy` (the recorded box for highD, the box of the rotated
+rectangle for a vehicle with a heading, see `stlkit.traffic.extents`).
+
+Every view attribute has the shape of the current quantifier axes, e.g. (*batch, N, 1, T), so
+these functions are plain broadcasting numpy and know nothing of batches or vehicles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stlkit.registry import VEHICLE, Registry
+from stlkit.world import Road
+
+# Scales [unit] of the four kinds of robustness; raw / scale is clipped to [-1, 1].
+LONGITUDINAL = 200.0  # [m]
+LATERAL = 20.0  # [m]
+SPEED = 69.44  # [m/s] (250 km/h)
+ANGLE = np.pi  # [rad]
+
+REGISTRY = Registry()
+predicate = REGISTRY.predicate
+
+
+def scaled(raw: np.ndarray, scale: float) -> np.ndarray:
+    return np.clip(raw / scale, -1.0, 1.0)
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def front(v):
+    return v.x + v.hx
+
+
+def rear(v):
+    return v.x - v.hx
+
+
+def left(v):
+    return v.y + v.hy
+
+
+def right(v):
+    return v.y - v.hy
+
+
+def _road(ctx) -> Road:
+    return ctx.world
+
+
+def occupied_span(v, road: Road) -> tuple[np.ndarray, np.ndarray]:
+    """[lo, hi] [m]: the union of the lanes whose open interval the box of v overlaps."""
+    b = road.bounds
+    last = road.num_lanes - 1
+    first_lane = np.clip(np.searchsorted(b, right(v), side="right") - 1, 0, last)
+    last_lane = np.clip(np.searchsorted(b, left(v), side="left") - 1, 0, last)
+    return b[first_lane], b[last_lane + 1]
+
+
+def dist_to_lanes(v, lo, hi) -> np.ndarray:
+    """How far v must move to leave the lanes [lo, hi] (> 0 inside), or minus its gap to them."""
+    return np.minimum(hi - right(v), left(v) - lo)
+
+
+def _nan_where_absent(out: np.ndarray, *views) -> np.ndarray:
+    # searchsorted maps NaN to a lane; put the NaN of absent vehicles back.
+    mask = np.zeros(np.shape(out), dtype=bool)
+    for v in views:
+        mask = mask | np.isnan(v.x)
+    return np.where(mask, np.nan, out)
+
+
+def _in_same_lane_raw(ctx, a, b):
+    road = _road(ctx)
+    lo_b, hi_b = occupied_span(b, road)
+    lo_a, hi_a = occupied_span(a, road)
+    raw = np.minimum(dist_to_lanes(a, lo_b, hi_b), dist_to_lanes(b, lo_a, hi_a))
+    return _nan_where_absent(raw, a, b)
+
+
+def _single_lane_raw(ctx, a):
+    road = _road(ctx)
+    b = road.bounds
+    lane = np.clip(np.searchsorted(b, a.y, side="right") - 1, 0, road.num_lanes - 1)
+    raw = np.minimum(b[lane + 1] - left(a), right(a) - b[lane])
+    return _nan_where_absent(raw, a)
+
+
+# --------------------------------------------------------------------------- lateral
+
+
+@predicate(VEHICLE, VEHICLE)
+def in_same_lane(ctx, a, b):
+    """a and b share a lane: min(dist(a, lanes(b)), dist(b, lanes(a))). [lateral]"""
+    return scaled(_in_same_lane_raw(ctx, a, b), LATERAL)
+
+
+@predicate(VEHICLE)
+def single_lane(ctx, a):
+    """a lies within the bounds of the lane of its centre. [lateral]"""
+    return scaled(_single_lane_raw(ctx, a), LATERAL)
+
+
+@predicate(VEHICLE)
+def in_rightmost_lane(ctx, a):
+    """a occupies lane 0: dist(a, {lane 0}). [lateral]"""
+    b = _road(ctx).bounds
+    return scaled(dist_to_lanes(a, b[0], b[1]), LATERAL)
+
+
+# --------------------------------------------------------------------------- longitudinal
+
+
+@predicate(VEHICLE, VEHICLE)
+def in_front_of(ctx, a, b):
+    """b is in front of a: rear(b) - front(a). [longitudinal]"""
+    return scaled(rear(b) - front(a), LONGITUDINAL)
+
+
+@predicate(VEHICLE, VEHICLE, params={"a_min": -10.5, "t_react": 0.4})
+def keeps_safe_distance_prec(ctx, a, b):
+    """a keeps a safe distance behind b: rear(b) - front(a) - d_safe, with
+    d_safe = v_a²/(2|a_min|) - v_b²/(2|a_min|) + v_a t_react. [longitudinal]"""
+    brake = 2.0 * abs(ctx.params["a_min"])
+    d_safe = a.vx ** 2 / brake - b.vx ** 2 / brake + a.vx * ctx.params["t_react"]
+    return scaled(rear(b) - front(a) - d_safe, LONGITUDINAL)
+
+
+@predicate(VEHICLE, VEHICLE)
+def cut_in(ctx, a, b):
+    """a cuts in front of b: it leaves its single lane, shares b's lane, and moves towards b's side."""
+    lateral = scaled(b.y - a.y, LATERAL)
+    heading = np.clip(a.heading / ANGLE, -1.0, 1.0)
+    towards = np.maximum(np.minimum(lateral, heading), np.minimum(-lateral, -heading))
+    return np.minimum(np.minimum(-single_lane(ctx, a), in_same_lane(ctx, a, b)), towards)
+
+
+@predicate(VEHICLE, VEHICLE)
+def left_of(ctx, a, b):
+    """a is beside b on its left: min(right(a) - left(b) [lat], front(b) - rear(a), front(a) - rear(b) [lon])."""
+    side = scaled(right(a) - left(b), LATERAL)
+    overlap = np.minimum(scaled(front(b) - rear(a), LONGITUDINAL), scaled(front(a) - rear(b), LONGITUDINAL))
+    return np.minimum(side, overlap)
+
+
+@predicate(VEHICLE, params={"detection_range": 50.0})
+def no_overtaking_sign(ctx, a):
+    """a is in a no-overtaking zone: from detection_range before a `no_overtaking` sign to the next
+    `no_overtaking_end` sign or the end of the road; min(x - start, end - x). [longitudinal]"""
+    road = _road(ctx)
+    best = np.full(np.shape(a.x), -np.inf)
+    for start, end in no_overtaking_zones(road, ctx.params["detection_range"]):
+        best = np.maximum(best, np.minimum(a.x - start, end - a.x))
+    return _nan_where_absent(scaled(best, LONGITUDINAL), a)
+
+
+def no_overtaking_zones(road: Road, detection_range: float) -> list[tuple[float, float]]:
+    """(start, end) [m] of each no-overtaking zone of the road."""
+    ends = sorted(s.x for s in road.signs if s.kind == "no_overtaking_end")
+    zones = []
+    for sign in sorted((s for s in road.signs if s.kind == "no_overtaking"), key=lambda s: s.x):
+        end = next((e for e in ends if e > sign.x), road.x_max)
+        zones.append((sign.x - detection_range, end))
+    return zones
+
+
+# --------------------------------------------------------------------------- speed
+
+
+@predicate(VEHICLE, VEHICLE)
+def drives_faster(ctx, a, b):
+    """a is faster than b: v_a - v_b. [speed]"""
+    return scaled(a.vx - b.vx, SPEED)
+
+
+@predicate(VEHICLE, VEHICLE)
+def drives_with_slightly_higher_speed(ctx, a, b):
+    """a is faster than b by at most 5.55 m/s (20 km/h). [speed]"""
+    dv = a.vx - b.vx
+    return scaled(np.minimum(dv, 5.55 - dv), SPEED)
+
+
+@predicate(VEHICLE)
+def has_congestion_velocity(ctx, a):
+    """v_a below 2.78 m/s (10 km/h). [speed]"""
+    return scaled(2.78 - a.vx, SPEED)
+
+
+@predicate(VEHICLE)
+def has_slow_moving_velocity(ctx, a):
+    """v_a below 8.33 m/s (30 km/h). [speed]"""
+    return scaled(8.33 - a.vx, SPEED)
+
+
+@predicate(VEHICLE)
+def has_queue_velocity(ctx, a):
+    """v_a below 16.67 m/s (60 km/h). [speed]"""
+    return scaled(16.67 - a.vx, SPEED)
+
+
+@predicate(VEHICLE, params={"speed_limit": 36.11})
+def keeps_speed_limit(ctx, a):
+    """v_a at most the speed limit (param speed_limit, default 130 km/h). [speed]"""
+    return scaled(ctx.params["speed_limit"] - a.vx, SPEED)
