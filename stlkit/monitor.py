@@ -143,7 +143,7 @@ def check(scenario: Scenario, rules: RuleSet | None = None, ego: Iterable[int] |
     names = list(rule_names) if rule_names else default_rule_names(rules)
     for n in names:
         if n not in rules.rules:
-            raise UsageError(f"unknown rule {n!r}{suggest(n, rules.rules)}; the rules are {', '.join(rules.rules)}")
+            raise UsageError(f"unknown rule {n!r} (the rules are {', '.join(rules.rules)}){suggest(n, rules.rules)}")
     tr = scenario.traffic
     compiled = compile_rules(rules, names, tr.dt, params)
     if ego is None:

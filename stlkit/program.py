@@ -74,8 +74,8 @@ class RuleSet:
                 overrides: Mapping[str, float] | None = None, part: s.Formula | None = None) -> Evaluator:
         """The evaluator of a rule's formula (or of `part` of it) for traces sampled every dt seconds."""
         if rule not in self.rules:
-            raise StlNameError(f"unknown rule {rule!r}{suggest(rule, self.rules)}; the rules are "
-                               f"{', '.join(self.rules) or 'none'}")
+            raise StlNameError(f"unknown rule {rule!r} (the rules are {', '.join(self.rules) or 'none'})"
+                               f"{suggest(rule, self.rules)}")
         names = self.names(registry, overrides)
         body = self.rules[rule].body if part is None else part
         result: list[Evaluator] = []

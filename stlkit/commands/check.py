@@ -161,14 +161,14 @@ def _validate_rules(options) -> None:
     rules = load_rules(options["rules"]) if options["rules"] else load_rules()
     for name in options["rule"] or []:
         if name not in rules.rules:
-            raise UsageError(f"unknown rule {name!r}{suggest(name, rules.rules)}; the rules are {', '.join(rules.rules)}")
+            raise UsageError(f"unknown rule {name!r} (the rules are {', '.join(rules.rules)}){suggest(name, rules.rules)}")
     known = set(rules.params)
     from stlkit.predicates import REGISTRY
 
     known |= set(REGISTRY.default_params())
     for name in options["params"]:
         if name not in known:
-            raise UsageError(f"unknown param {name!r}{suggest(name, known)}; the params are {', '.join(sorted(known))}")
+            raise UsageError(f"unknown param {name!r} (the params are {', '.join(sorted(known))}){suggest(name, known)}")
     options["rule"] = options["rule"] or default_rule_names(rules)
 
 
