@@ -34,6 +34,32 @@ class Env:
     dt: float
     vars: Mapping[str, int | None]  # variable -> vehicle axis (1-based), None for the ego
     depth: int = 0
+    memo: dict = field(default_factory=dict, compare=False)  # shared by every node of one compilation
+
+    def inner(self, vars: Mapping[str, int | None], depth: int) -> Env:
+        return Env(self.names, self.dt, vars, depth, self.memo)
+
+
+class _Shared:
+    """A compiled node that may occur more than once in a formula (after def expansion).
+
+    The three traffic conditions of R_I2, for example, share `in_same_lane(x, y) & in_front_of(x,
+    y)` over every pair of vehicles. A node met a second time with its free variables on the same
+    axes is computed once per evaluation and kept in the evaluation's cache.
+    """
+
+    __slots__ = ("fn", "shared")
+
+    def __init__(self, fn: Fn) -> None:
+        self.fn, self.shared = fn, False
+
+    def __call__(self, ctx: Context) -> np.ndarray:
+        if not self.shared:
+            return self.fn(ctx)
+        hit = ctx.cache.get(id(self))
+        if hit is None:
+            hit = ctx.cache[id(self)] = self.fn(ctx)
+        return hit
 
 
 def samples(node, bound: s.Bound, env: Env) -> int | None:
@@ -98,10 +124,42 @@ def compile_formula(formula: s.Formula | str, dt: float, *, registry: Registry |
     return Evaluator(formula, float(dt), all_params, fn)
 
 
+def _free(f, names: Names, seen: dict) -> frozenset[str]:
+    """Variables a formula mentions without binding them (calls to defs count their arguments)."""
+    key = id(f)
+    if key in seen:
+        return seen[key][1]
+    match f:
+        case s.Call(_, args):
+            out = frozenset(a.name for a in args if isinstance(a, s.Var))
+        case s.Forall(var, body) | s.Exists(var, body):
+            out = _free(body, names, seen) - {var}
+        case s.Const() | s.Compare():
+            out = frozenset()
+        case _:
+            out = frozenset().union(*(_free(getattr(f, k), names, seen) for k in ("child", "left", "right", "body")
+                                      if hasattr(f, k)))
+    seen[key] = (f, out)  # keep f alive so its id stays unique
+    return out
+
+
 # --------------------------------------------------------------------------- nodes
 
 
 def _compile(f: s.Formula, env: Env) -> Fn:
+    if isinstance(f, (s.Const, s.Compare)):
+        return _compile_node(f, env)
+    free = _free(f, env.names, env.memo.setdefault("free", {}))
+    key = (f, tuple(sorted((v, env.vars.get(v, "param")) for v in free)), env.depth)
+    entry = env.memo.get(key)
+    if entry is None:
+        entry = env.memo[key] = _Shared(_compile_node(f, env))
+    else:
+        entry.shared = True
+    return entry
+
+
+def _compile_node(f: s.Formula, env: Env) -> Fn:
     match f:
         case s.Const(value):
             fill = np.inf if value else -np.inf
@@ -236,23 +294,25 @@ def _until(f: s.Formula, left: Fn, right: Fn, lo: int, hi: int | None) -> Fn:
 
 def _quantifier(f: s.Forall | s.Exists, env: Env) -> Fn:
     axis = env.depth + 1
-    inner = Env(env.names, env.dt, {**env.vars, f.var: axis}, axis)
+    inner = env.inner({**env.vars, f.var: axis}, axis)
     body = _compile(f.body, inner)
     n = f.at_least if isinstance(f, s.Exists) else 1
     identity = np.inf if isinstance(f, s.Forall) else -np.inf
 
     def evaluate(ctx):
         present = ctx.trace.presence(axis, axis)  # (*batch, 1.., N, T)
-        values = np.where(present, body(ctx), np.nan)
-        values = np.where(np.isnan(values), identity, values)
+        values = np.where(present, body(ctx), identity)
+        # fmin / fmax skip the NaN of absent vehicles (and of vehicles the body finds unobserved).
         if isinstance(f, s.Forall):
-            return values.min(axis=-2, initial=np.inf)
-        N = values.shape[-2]
+            return np.fmin.reduce(values, axis=-2, initial=np.inf)
         if n == 1:
-            return values.max(axis=-2, initial=-np.inf)
+            return np.fmax.reduce(values, axis=-2, initial=-np.inf)
+        N = values.shape[-2]
         if N < n:
             return np.full(values.shape[:-2] + values.shape[-1:], -np.inf)
-        return np.partition(values, N - n, axis=-2)[..., N - n, :]
+        values[np.isnan(values)] = -np.inf
+        # A full sort along the vehicle axis is faster than np.partition on a non-contiguous axis.
+        return np.sort(values, axis=-2)[..., N - n, :]
 
     return evaluate
 
@@ -262,7 +322,7 @@ def _call(f: s.Call, env: Env) -> Fn:
     if f.name in names.defs:
         d = names.defs[f.name]
         bindings = {p: env.vars[a.name] for p, a in zip(d.params, f.args)}
-        body = _compile(d.body, Env(names, env.dt, {EGO: None, **bindings}, env.depth))
+        body = _compile(d.body, env.inner({EGO: None, **bindings}, env.depth))
         return body
     spec = names.registry.predicates[f.name]
     args: list = []

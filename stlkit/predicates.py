@@ -28,7 +28,8 @@ predicate = REGISTRY.predicate
 
 
 def scaled(raw: np.ndarray, scale: float) -> np.ndarray:
-    return np.clip(raw / scale, -1.0, 1.0)
+    out = np.multiply(raw, 1.0 / scale)
+    return np.minimum(np.maximum(out, -1.0, out=out), 1.0, out=out)
 
 
 # --------------------------------------------------------------------------- geometry
@@ -68,28 +69,22 @@ def dist_to_lanes(v, lo, hi) -> np.ndarray:
     return np.minimum(hi - right(v), left(v) - lo)
 
 
-def _nan_where_absent(out: np.ndarray, *views) -> np.ndarray:
-    # searchsorted maps NaN to a lane; put the NaN of absent vehicles back.
-    mask = np.zeros(np.shape(out), dtype=bool)
-    for v in views:
-        mask = mask | np.isnan(v.x)
-    return np.where(mask, np.nan, out)
+# An absent vehicle's x, y, hx, hy are NaN. searchsorted maps NaN to a lane, but every formula
+# below also subtracts the vehicle's own bounds, so its result is NaN as it must be.
 
 
 def _in_same_lane_raw(ctx, a, b):
     road = _road(ctx)
     lo_b, hi_b = occupied_span(b, road)
     lo_a, hi_a = occupied_span(a, road)
-    raw = np.minimum(dist_to_lanes(a, lo_b, hi_b), dist_to_lanes(b, lo_a, hi_a))
-    return _nan_where_absent(raw, a, b)
+    return np.minimum(dist_to_lanes(a, lo_b, hi_b), dist_to_lanes(b, lo_a, hi_a))
 
 
 def _single_lane_raw(ctx, a):
     road = _road(ctx)
     b = road.bounds
     lane = np.clip(np.searchsorted(b, a.y, side="right") - 1, 0, road.num_lanes - 1)
-    raw = np.minimum(b[lane + 1] - left(a), right(a) - b[lane])
-    return _nan_where_absent(raw, a)
+    return np.minimum(b[lane + 1] - left(a), right(a) - b[lane])
 
 
 # --------------------------------------------------------------------------- lateral
@@ -157,7 +152,7 @@ def no_overtaking_sign(ctx, a):
     best = np.full(np.shape(a.x), -np.inf)
     for start, end in no_overtaking_zones(road, ctx.params["detection_range"]):
         best = np.maximum(best, np.minimum(a.x - start, end - a.x))
-    return _nan_where_absent(scaled(best, LONGITUDINAL), a)
+    return scaled(best + 0.0 * a.x, LONGITUDINAL)  # + 0 * x: NaN where a is absent
 
 
 def no_overtaking_zones(road: Road, detection_range: float) -> list[tuple[float, float]]:

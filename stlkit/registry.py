@@ -146,10 +146,11 @@ def place(a: np.ndarray, axis: int, depth: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Context:
-    """What a predicate function sees besides its arguments."""
+    """What a predicate function sees besides its arguments, and the cache of one evaluation."""
 
     trace: Trace
     params: Mapping[str, float]
+    cache: dict = field(default_factory=dict, repr=False)
 
     @property
     def world(self) -> Any:
