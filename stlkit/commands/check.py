@@ -72,8 +72,11 @@ def with_signs(scenario, zones):
     return replace(scenario, road=road.with_signs(tuple(signs)))
 
 
-def check_file(path: str, options: dict) -> dict:
-    """Check one recording file; runs in a worker process for folders."""
+def check_file(path: str, options: dict, part: tuple[int, int] = (0, 1)) -> dict:
+    """Check one recording file, or its `part` = (i, n): every n-th ego from the i-th.
+
+    Runs in a worker process when there are several files or several jobs.
+    """
     from stlkit.errors import UsageError
     from stlkit.monitor import check
     from stlkit.program import load_rules
@@ -94,8 +97,10 @@ def check_file(path: str, options: dict) -> dict:
     results = []
     for scenario in scenarios:
         scenario = with_signs(scenario, options["zones"])
-        ids = None if not egos else [e for e in egos if e in set(int(i) for i in scenario.traffic.ids)]
-        if ids == []:
+        present = [int(i) for i in scenario.traffic.ids]
+        ids = present if not egos else [e for e in egos if e in set(present)]
+        ids = ids[part[0]::part[1]]
+        if not ids:
             continue
         params = dict(options["params"])
         limit = scenario.source.get("recording_meta", {}).get("speedLimit", -1)
@@ -126,12 +131,17 @@ def run(args) -> int:
                "explain": args.explain, "trace": args.trace, "plot": bool(args.plot)}
     _validate_rules(options)
     files = [str(f) for f in recording_files(args.path)]
-    show = not args.quiet and sys.stderr.isatty() and len(files) > 1
-    if args.jobs > 1 and len(files) > 1:
+    # Work items: each file whole, or, for fewer files than jobs, each file split by ego.
+    parts = args.jobs if len(files) < args.jobs else 1
+    items = [(f, (i, parts)) for f in files for i in range(parts)]
+    show = not args.quiet and sys.stderr.isatty()
+    if args.jobs > 1:
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            reports = list(_progress(pool.map(check_file, files, [options] * len(files)), len(files), show))
+            done = pool.map(check_file, [f for f, _ in items], [options] * len(items), [p for _, p in items])
+            pieces = list(_progress(done, len(items), show))
     else:
-        reports = [check_file(f, options) for f in _progress(files, len(files), show)]
+        pieces = [check_file(f, options, p) for f, p in _progress(items, len(items), show)]
+    reports = _merge(pieces, options["rule"])
     if args.plot:
         from stlkit.plots import plot_robustness
 
@@ -149,6 +159,19 @@ def run(args) -> int:
             print_table(report, args.top, args.explain)
     violated = any(not item["satisfied"] for r in reports for item in r["results"])
     return 1 if violated else 0
+
+
+def _merge(pieces: list[dict], rules: list[str]) -> list[dict]:
+    """One report per file from the reports of its parts, results ordered by ego as in one run."""
+    merged: dict[str, dict] = {}
+    for piece in pieces:
+        report = merged.setdefault(piece["source"], {"source": piece["source"], "dt": None, "results": []})
+        report["dt"] = report["dt"] or piece["dt"]
+        report["results"].extend(piece["results"])
+    rank = {name: i for i, name in enumerate(rules)}
+    for report in merged.values():
+        report["results"].sort(key=lambda r: (r["direction"] or 0, r["ego"], rank[r["rule"]]))
+    return list(merged.values())
 
 
 def _validate_rules(options) -> None:
@@ -177,7 +200,7 @@ def _progress(items, total: int, show: bool):
         return items
     from tqdm import tqdm
 
-    return tqdm(items, total=total, unit="recording", file=__import__("sys").stderr)
+    return tqdm(items, total=total, unit="part", file=__import__("sys").stderr)
 
 
 def print_table(report: dict, top: int, explain: bool) -> None:
