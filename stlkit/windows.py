@@ -46,14 +46,14 @@ def window_reduce(a: np.ndarray, lo: int, hi: int | None, ufunc: np.ufunc, ident
     T = a.shape[-1]
     if T == 0:
         return a.copy()
-    if hi is None:  # unbounded: a reverse cumulative scan, then a shift by lo
-        tail = ufunc.accumulate(a[..., ::-1], axis=-1)[..., ::-1]
-        return shift(tail, lo, identity)
-    w = hi - lo + 1
-    if w == 1:
-        return shift(a, lo, identity)
-    return shift(_block_reduce(a, min(w, T), ufunc, identity) if w <= T else
-                 ufunc.accumulate(a[..., ::-1], axis=-1)[..., ::-1], lo, identity)
+    w = None if hi is None else hi - lo + 1
+    if w is None or w >= T:  # the window reaches the end of the trace: a reverse cumulative scan
+        reduced = ufunc.accumulate(a[..., ::-1], axis=-1)[..., ::-1]
+    elif w == 1:
+        reduced = a
+    else:
+        reduced = _block_reduce(a, w, ufunc, identity)
+    return shift(reduced, lo, identity)
 
 
 def future_min(a: np.ndarray, lo: int, hi: int | None) -> np.ndarray:
