@@ -33,11 +33,11 @@ class GeneratorConfig:
     seed: int = 0
     """Seed of all random draws; the same seed gives the same recording."""
     slow_trucks: float = 0.0
-    """Share of trucks with a desired speed of 16–20 m/s instead of 22–25 m/s, so that cars
+    """Share of trucks with a desired speed of 17–21 m/s instead of 23–26 m/s, so that cars
     overtake them often (the no-overtaking situation)."""
     cut_ins: float = 0.0
-    """Share of cars that change lanes aggressively: no politeness and acceptance of gaps down to
-    about 0.3 s in front of the new follower (close cut-ins)."""
+    """Share of cars that change lanes aggressively: no politeness, and gaps down to 1 m + 0.1–0.3 s
+    accepted in front of the new follower (close cut-ins)."""
     congested_left: float | None = None
     """[m/s] when set, the leftmost lane is a queue moving at about this speed (below 16.67 for a
     queue, 8.33 for slow-moving traffic, 2.78 for congestion); the other lanes keep flowing and

@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from stlkit.errors import UsageError
 from stlkit.generator import lateral
 from stlkit.generator.config import GeneratorConfig
 from stlkit.generator.fleet import Table
@@ -31,6 +32,8 @@ def generate_recording(config: GeneratorConfig, recording_id: int = 1,
     same whether or not recordings 1 and 2 were generated. `progress` is called with simulated
     seconds as the simulation advances (warm-up included).
     """
+    if not (isinstance(recording_id, int) and recording_id >= 1):
+        raise UsageError(f"recording_id must be a positive integer, got {recording_id!r}")
     meta_seed, *direction_seeds = np.random.SeedSequence([config.seed, recording_id]).spawn(3)
     rng = np.random.default_rng(meta_seed)
     road = make_road(config, rng)
@@ -50,11 +53,11 @@ def generate_recording(config: GeneratorConfig, recording_id: int = 1,
 def make_road(config: GeneratorConfig, rng: np.random.Generator) -> Road:
     """The carriageway of one direction: `lanes` lanes of equal width from y = 0, x in [0, length]."""
     width = config.lane_width if config.lane_width is not None else round(float(rng.uniform(3.6, 4.0)), 2)
-    return Road(tuple(width * i for i in range(config.lanes + 1)), 0.0, float(config.length))
+    return Road(tuple(round(width * i, 9) for i in range(config.lanes + 1)), 0.0, float(config.length))
 
 
 def frames(steps: Steps, road: Road, n_frames: int) -> dict[str, np.ndarray]:
-    """The 25 Hz rows of the vehicles inside the section, sorted by (vehicle, frame), shape (R,).
+    """The 25 Hz rows of the vehicles inside the section, shape (R,), in no particular order.
 
     Each step's polynomials are evaluated at its frames, so nothing is interpolated: within a step
     x = x0 + v·τ + a·τ²/2 and vx = v + a·τ exactly, and y follows the quintic of the lane change.
@@ -78,8 +81,6 @@ def frames(steps: Steps, road: Road, n_frames: int) -> dict[str, np.ndarray]:
         "ax": np.broadcast_to(a, x.shape)[keep],
         "ay": ay[keep],
     }
-    order = np.lexsort((rows["frame"], rows["vehicle"]))
-    rows = {name: col[order] for name, col in rows.items()}
     rows["heading"] = np.arctan2(rows["vy"], rows["vx"])
     return rows
 
@@ -100,14 +101,16 @@ def _number(parts: list[dict[str, np.ndarray]]) -> list[np.ndarray]:
 
 def _traffic(fleet: Table, rows: dict[str, np.ndarray], ids: np.ndarray) -> Traffic:
     """Row-wise Traffic of one direction; `ids` (N,) belong to the sorted unique fleet rows."""
-    vehicles, first, count = np.unique(rows["vehicle"], return_index=True, return_counts=True)
-    by_id = np.argsort(ids, kind="stable")  # store vehicles in id order
-    row_order = np.concatenate([np.arange(first[k], first[k] + count[k]) for k in by_id]) if len(by_id) else np.zeros(0, int)
+    vehicles = np.unique(rows["vehicle"])  # (N,) fleet rows, sorted
+    row_id = ids[np.searchsorted(vehicles, rows["vehicle"])]  # (R,)
+    order = np.lexsort((rows["frame"], row_id))  # by id, then frame
+    by_id = np.argsort(ids)
+    count = np.bincount(np.searchsorted(vehicles, rows["vehicle"]), minlength=len(vehicles))[by_id]
+    offsets = np.concatenate([[0], np.cumsum(count)]).astype(np.int64)
     f = fleet.take(vehicles[by_id])
     return Traffic(
-        dt=FRAME, ids=ids[by_id], start=rows["frame"][first[by_id]].astype(np.int64),
-        offsets=np.concatenate([[0], np.cumsum(count[by_id])]).astype(np.int64),
-        **{name: rows[name][row_order] for name in ("x", "y", "vx", "vy", "ax", "ay", "heading")},
+        dt=FRAME, ids=ids[by_id], start=rows["frame"][order][offsets[:-1]].astype(np.int64), offsets=offsets,
+        **{name: rows[name][order] for name in ("x", "y", "vx", "vy", "ax", "ay", "heading")},
         length=f.length, width=f.width, vehicle_class=np.where(f.is_truck, "Truck", "Car").astype(object))
 
 

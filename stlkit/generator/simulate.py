@@ -28,7 +28,7 @@ from stlkit.generator.fleet import Table, draw_fleet
 from stlkit.world import Road
 
 STEP = 0.2  # [s] simulation step: 5 frames at 25 Hz, so frames fall on known polynomials
-UPSTREAM = 300.0  # [m] road before the section
+UPSTREAM = 500.0  # [m] road before the section
 DOWNSTREAM = 150.0  # [m] road after the section
 WARM_UP = 60.0  # [s] simulated before the recording starts, so that it starts in steady traffic
 COOL_DOWN = 3.0  # [s] after a lane change ends before the next may start
@@ -120,31 +120,34 @@ class _Simulation:
 
     # --- vehicles entering ------------------------------------------------------------------
 
-    def _arrive(self, rows: np.ndarray, x: np.ndarray, v: np.ndarray, t: float) -> Table:
-        """Table rows for fleet vehicles `rows` placed at x [m] with speed v [m/s] in their lane."""
+    def _arrive(self, rows: np.ndarray, x: np.ndarray, v: np.ndarray, cool_until: float) -> Table:
+        """Table rows for fleet vehicles `rows` placed at x [m] with speed v [m/s] in their lane,
+        free to change lanes from `cool_until` [s] on."""
         new = self.fleet.take(rows)
         y = self.centres[new.lane] + new.offset
         n = len(rows)
-        return Table(**new.columns, k=rows, x=np.asarray(x, float), v=np.asarray(v, float),
+        return Table(**new.columns, k=rows, x=np.asarray(x, float), v=np.asarray(v, float), acc=np.zeros(n),
                      lane_from=new.lane.copy(), lc_t0=np.full(n, -np.inf), y0=y, y1=y.copy(),
-                     cool_until=np.full(n, t), brake_until=np.full(n, -np.inf), brake_decel=np.zeros(n))
+                     cool_until=np.full(n, cool_until), brake_until=np.full(n, -np.inf), brake_decel=np.zeros(n))
 
     def fill(self, t: float) -> None:
         """Put the vehicles that arrived before t [s] on the road, as if they had driven in a column.
 
-        In each lane, in order of arrival, a vehicle drives at the lowest desired speed of those
-        ahead of it and keeps at least its IDM equilibrium gap s0 + v·T; whoever would have left
-        the road is gone, whoever does not fit waits to enter. One loop over lanes (2 or 3).
+        In each lane, in order of arrival, a vehicle drives at 90 % of the lowest desired speed of
+        those ahead of it and keeps at least its IDM equilibrium gap; whoever would have left the
+        road is gone, whoever does not fit waits to enter. One loop over lanes (2 or 3).
         """
         f = self.fleet
         placed = []
         for lane in range(len(self.centres)):
             b = self.lane_begin[lane]
             rows = b + np.flatnonzero(f.t_arr[b:self.lane_end[lane]] < t)  # (m,) in arrival order
-            v = np.minimum.accumulate(f.v0[rows])
+            v = 0.9 * np.minimum.accumulate(f.v0[rows])
             wanted = self.x_entry + v * (t - f.t_arr[rows])
+            # IDM equilibrium behind a leader at the same speed: (s*/s)² = 1 − (v/v0)^δ
+            s_eq = (f.s0[rows] + v * f.T[rows]) / np.sqrt(1.0 - (v / f.v0[rows]) ** idm.DELTA)
             gap = np.zeros(len(rows))
-            gap[1:] = 0.5 * (f.length[rows][1:] + f.length[rows][:-1]) + f.s0[rows][1:] + v[1:] * f.T[rows][1:]
+            gap[1:] = 0.5 * (f.length[rows][1:] + f.length[rows][:-1]) + s_eq[1:]
             # x_i = min(wanted_i, x_{i-1} − gap_i), i.e. a running minimum of wanted + cumsum(gap)
             total = np.cumsum(gap)
             x = np.minimum.accumulate(wanted + total) - total
@@ -156,7 +159,13 @@ class _Simulation:
         self.on = self._arrive(rows, x, v, t)
 
     def _enter(self, index: _LaneIndex, t: float) -> bool:
-        """Let the first waiting vehicle of each lane enter when it has arrived and fits."""
+        """Let the first waiting vehicle of each lane enter when it has arrived and fits.
+
+        It enters at its desired speed when the IDM would then brake at most b/2 behind the last
+        vehicle of the lane, else at the last vehicle's speed (at most 90 % of its desired speed,
+        where the IDM's equilibrium gap is finite) when the IDM would not brake there, and waits
+        otherwise. Entering braking would start a column of vehicles that enter ever slower.
+        """
         lanes = np.flatnonzero(self.next < self.lane_end)
         rows = self.next[lanes]
         arrived = self.fleet.t_arr[rows] <= t
@@ -168,12 +177,22 @@ class _Simulation:
         seen = last >= 0
         lj = np.where(seen, last, 0)
         gap = np.where(seen, on.x[lj] - 0.5 * on.length[lj] - self.x_entry - 0.5 * f.length[rows], np.inf)
-        v_in = np.minimum(f.v0[rows], np.where(seen & (gap < 250.0), on.v[lj], np.inf))
-        fits = gap >= f.s0[rows] + v_in * f.T[rows]
+        v_last = np.where(seen, on.v[lj], 0.0)
+        a_last = np.where(seen, on.acc[lj], f.a_max[rows])
+
+        def accel(v: np.ndarray) -> np.ndarray:
+            return idm.acceleration(v, f.v0[rows], f.T[rows], f.s0[rows], f.a_max[rows], f.b[rows], gap,
+                                    v - v_last, a_last)
+
+        v_follow = np.minimum(v_last, 0.9 * f.v0[rows])
+        fast = accel(f.v0[rows]) >= -0.5 * f.b[rows]
+        fits = fast | (accel(v_follow) >= 0.0)
         if not fits.any():
             return False
+        v_in = np.where(fast, f.v0[rows], v_follow)
         self.next[lanes[fits]] += 1
-        self.on = self.on.concat(self._arrive(rows[fits], np.full(fits.sum(), self.x_entry), v_in[fits], t))
+        new = self._arrive(rows[fits], np.full(fits.sum(), self.x_entry), v_in[fits], t + COOL_DOWN)
+        self.on = self.on.concat(new)
         return True
 
     # --- one step ---------------------------------------------------------------------------
@@ -189,8 +208,9 @@ class _Simulation:
         self._start_braking(index, t)
         lead = index.ahead(on.lane, on.x)
         a = self._lane_accel(everyone, on.lane, lead, index)
-        changing = np.flatnonzero(on.lane_from != on.lane)
-        a[changing] = np.minimum(a[changing], self._follow(changing, index.ahead(on.lane_from[changing], on.x[changing])))
+        changing = np.flatnonzero(on.lane_from != on.lane)  # also follow the leader of the lane being left
+        behind_old = self._follow(changing, index.ahead(on.lane_from[changing], on.x[changing]))
+        a[changing] = np.minimum(a[changing], behind_old)
         braking = t < on.brake_until
         a = np.where(braking, np.minimum(a, -on.brake_decel), a)
         # Left and right changes alternate between steps: two vehicles can then never move into
@@ -200,7 +220,7 @@ class _Simulation:
         x_next = on.x + on.v * STEP + 0.5 * a * STEP**2
         if record:
             self._record(j, a, x_next)
-        on.x, on.v = x_next, on.v + a * STEP
+        on.x, on.v, on.acc = x_next, on.v + a * STEP, a
         done = (on.lane_from != on.lane) & (t + STEP >= on.lc_t0 + on.lc_duration - 1e-9)
         on.lane_from = np.where(done, on.lane, on.lane_from)
         on.cool_until = np.where(done, t + STEP + COOL_DOWN, on.cool_until)
@@ -215,7 +235,8 @@ class _Simulation:
         lj = np.where(has, lead, 0)
         gap = np.where(has, on.x[lj] - on.x[f] - 0.5 * (on.length[lj] + on.length[f]), np.inf)
         dv = np.where(has, on.v[f] - on.v[lj], 0.0)
-        return idm.acceleration(on.v[f], on.v0[f], on.T[f], on.s0[f], on.a_max[f], on.b[f], gap, dv)
+        a_lead = np.where(has, on.acc[lj], on.a_max[f])
+        return idm.acceleration(on.v[f], on.v0[f], on.T[f], on.s0[f], on.a_max[f], on.b[f], gap, dv, a_lead)
 
     def _gap(self, back: np.ndarray, front: np.ndarray) -> np.ndarray:
         """Bumper-to-bumper gap [m] from vehicles `back` to `front`; inf where either is −1."""
