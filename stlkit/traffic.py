@@ -48,6 +48,12 @@ class EgoTrace:
     other_ids: np.ndarray  # (N,)
 
 
+def rotated_boxes(scenario: Scenario) -> bool:
+    """highD records axis-aligned boxes; every other source gives a heading, and its vehicles
+    occupy the bounding box of their rotated rectangle (as the planner's ego does)."""
+    return scenario.source.get("format") != "highd"
+
+
 def ego_trace(scenario: Scenario, k: int) -> EgoTrace:
     """The trace with vehicle index k of the scenario as the ego."""
     tr = scenario.traffic
@@ -55,8 +61,9 @@ def ego_trace(scenario: Scenario, k: int) -> EgoTrace:
     overlap = (tr.start < t1) & (tr.end > t0)
     overlap[k] = False
     others = np.flatnonzero(overlap)
-    ego = dense_signals(tr.window(t0, t1, np.array([k])))
+    rotated = rotated_boxes(scenario)
+    ego = dense_signals(tr.window(t0, t1, np.array([k])), rotated)
     around = tr.window(t0, t1, others)
-    trace = Trace({name: v[0] for name, v in ego.items()}, dense_signals(around), around.present,
+    trace = Trace({name: v[0] for name, v in ego.items()}, dense_signals(around, rotated), around.present,
                   context=scenario.road)
     return EgoTrace(trace, int(tr.ids[k]), t0, tr.ids[others])

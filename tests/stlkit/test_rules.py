@@ -1,7 +1,8 @@
 """The interstate rules on hand-built situations, with robustness worked out by hand.
 
 Road: three lanes of 3.5 m (bounds 0, 3.5, 7, 10.5), dt = 0.1 s; cars 4.5 m x 1.8 m, so a car
-centred in lane 0 (y = 1.75) spans y in [0.85, 2.65]. Scales: longitudinal /200 m, lateral /20 m,
+centred in lane 0 (y = 1.75) and heading along the road spans y in [0.85, 2.65]; a car with a
+heading occupies the bounding box of its rotated rectangle. Scales: longitudinal /200 m, lateral /20 m,
 speed /69.44 m/s.
 """
 
@@ -11,6 +12,7 @@ import pytest
 from stlkit.monitor import check
 from stlkit.program import load_rules
 from stlkit.testing import scenario_of
+from stlkit.traffic import extents
 from stlkit.world import Sign
 
 DT = 0.1
@@ -63,7 +65,9 @@ def cut_in_scene(ego_brakes: bool):
     T = 80
     t = t_axis(T)
     y, vy = lane_change(t, 1.0, 3.0, 5.25, 1.75)
-    entered = int(np.flatnonzero(y - 0.9 < 3.5)[0])  # first sample its box overlaps lane 0
+    # Its box is the bounding box of the car rotated by its heading: half width hy.
+    _, hy = extents(4.5, 1.8, np.arctan2(vy, 20.0))
+    entered = int(np.flatnonzero(y - hy < 3.5)[0])  # first sample its box overlaps lane 0
     v_ego = np.full(T, 20.0)
     if ego_brakes:  # the ego falls back within the 3 s the cut-in grants it: to 15 m/s within 1 s
         v_ego = np.where(t > entered * DT, np.maximum(15.0, 20.0 - 5.0 * (t - entered * DT)), 20.0)
