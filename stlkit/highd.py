@@ -550,22 +550,27 @@ def _neighbours(frame: np.ndarray, lane: np.ndarray, s: np.ndarray, length: np.n
         return {name: np.zeros(0, dtype=np.int64) for name in NEIGHBOURS}
     group = frame.astype(np.int64) * (int(lane.max()) + 2) + lane  # (R,) one group per frame and lane
     lo = float(np.min(s - length))
-    span = float(np.max(s + length)) - lo + 1.0
 
-    # One float key sorts by group, then by position: a recording has ~2e5 groups and spans
-    # ~500 m, so keys stay below ~1e8, where float64 still resolves 1e-8 m.
+    # Positions on an integer grid of 1 mm, so that equal bumpers compare equal: the written
+    # values are multiples of 0.01 m (half lengths of 0.005 m), far from the grid's rounding edges.
+    def grid(pos: np.ndarray) -> np.ndarray:
+        return np.rint((pos - lo) * 1000.0).astype(np.int64)
+
+    centre, front, rear = grid(s), grid(s + length / 2), grid(s - length / 2)
+    span = int(max(centre.max(), front.max())) + 1
+
+    # One integer key sorts by group, then by position.
     def key(g: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        return g * span + (pos - lo)
+        return g * span + pos
 
     def pick(order: np.ndarray, p: np.ndarray, g: np.ndarray) -> np.ndarray:
         r = order[np.clip(p, 0, R - 1)]
         return np.where((p >= 0) & (p < R) & (group[r] == g), r, -1)
 
-    by_centre = np.argsort(key(group, s), kind="stable")
+    by_centre = np.argsort(key(group, centre), kind="stable")
     rank = np.empty(R, dtype=np.int64)
     rank[by_centre] = np.arange(R)
     near = {"precedingId": pick(by_centre, rank + 1, group), "followingId": pick(by_centre, rank - 1, group)}
-    front, rear = s + length / 2, s - length / 2
     k_rear, k_front = key(group, rear), key(group, front)
     by_rear, by_front = np.argsort(k_rear, kind="stable"), np.argsort(k_front, kind="stable")
     k_rear, k_front = k_rear[by_rear], k_front[by_front]
