@@ -99,112 +99,106 @@ class Call:
     span: Span | None = _span()
 
 
+# Operators of one shape share one dataclass; the subclasses only name them. Equality compares
+# classes first, so `And(a, b) != Or(a, b)`, and `match` sees the shared fields.
+
+
 @dataclass(frozen=True, slots=True)
-class Not:
+class _Unary:
     child: Formula
     span: Span | None = _span()
 
 
 @dataclass(frozen=True, slots=True)
-class And:
+class _Binary:
     left: Formula
     right: Formula
     span: Span | None = _span()
 
 
 @dataclass(frozen=True, slots=True)
-class Or:
-    left: Formula
-    right: Formula
-    span: Span | None = _span()
-
-
-@dataclass(frozen=True, slots=True)
-class Implies:
-    left: Formula
-    right: Formula
-    span: Span | None = _span()
-
-
-@dataclass(frozen=True, slots=True)
-class Iff:
-    left: Formula
-    right: Formula
-    span: Span | None = _span()
-
-
-@dataclass(frozen=True, slots=True)
-class Always:
-    """`G[lo, hi] child`: child holds at every sample of [t + lo, t + hi]."""
-
-    lo: Bound  # window start [s]
+class _Window:
+    lo: Bound  # window start [s] (a number or a param), turned into samples at compile time
     hi: Bound  # window end [s], inclusive; may be inf
     child: Formula
     span: Span | None = _span()
 
 
 @dataclass(frozen=True, slots=True)
-class Eventually:
+class _BinaryWindow:
+    lo: Bound
+    hi: Bound
+    left: Formula
+    right: Formula
+    span: Span | None = _span()
+
+
+class Not(_Unary):
+    __slots__ = ()
+
+
+class Previous(_Unary):
+    """`P child`: child held at the previous sample (+inf at the first)."""
+
+    __slots__ = ()
+
+
+class Next(_Unary):
+    """`X child`: child holds at the next sample (+inf at the last)."""
+
+    __slots__ = ()
+
+
+class And(_Binary):
+    __slots__ = ()
+
+
+class Or(_Binary):
+    __slots__ = ()
+
+
+class Implies(_Binary):
+    __slots__ = ()
+
+
+class Iff(_Binary):
+    __slots__ = ()
+
+
+class Always(_Window):
+    """`G[lo, hi] child`: child holds at every sample of [t + lo, t + hi]."""
+
+    __slots__ = ()
+
+
+class Eventually(_Window):
     """`F[lo, hi] child`: child holds at some sample of [t + lo, t + hi]."""
 
-    lo: Bound
-    hi: Bound
-    child: Formula
-    span: Span | None = _span()
+    __slots__ = ()
 
 
-@dataclass(frozen=True, slots=True)
-class Historically:
+class Historically(_Window):
     """`H[lo, hi] child`: child held at every sample of [t - hi, t - lo]."""
 
-    lo: Bound
-    hi: Bound
-    child: Formula
-    span: Span | None = _span()
+    __slots__ = ()
 
 
-@dataclass(frozen=True, slots=True)
-class Once:
+class Once(_Window):
     """`O[lo, hi] child`: child held at some sample of [t - hi, t - lo]."""
 
-    lo: Bound
-    hi: Bound
-    child: Formula
-    span: Span | None = _span()
+    __slots__ = ()
 
 
-@dataclass(frozen=True, slots=True)
-class Previous:
-    child: Formula
-    span: Span | None = _span()
-
-
-@dataclass(frozen=True, slots=True)
-class Next:
-    child: Formula
-    span: Span | None = _span()
-
-
-@dataclass(frozen=True, slots=True)
-class Until:
+class Until(_BinaryWindow):
     """`left U[lo, hi] right`: right holds at some t' in [t + lo, t + hi], left at every sample before."""
 
-    lo: Bound
-    hi: Bound
-    left: Formula
-    right: Formula
-    span: Span | None = _span()
+    __slots__ = ()
 
 
-@dataclass(frozen=True, slots=True)
-class Since:
+class Since(_BinaryWindow):
     """`left S[lo, hi] right`: right held at some t' in [t - hi, t - lo], left at every sample after."""
 
-    lo: Bound
-    hi: Bound
-    left: Formula
-    right: Formula
-    span: Span | None = _span()
+    __slots__ = ()
 
 
 @dataclass(frozen=True, slots=True)
