@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from stlkit.errors import DataError
-from stlkit.highd import read_table, require, vehicle_rows
+from stlkit.tables import read_table, require, vehicle_rows
 from stlkit.world import CHANNELS, SIGN_KINDS, Road, Scenario, Sign, Traffic
 
 #: The columns, in order: sample index, vehicle id, road-frame kinematics

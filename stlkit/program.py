@@ -130,7 +130,7 @@ def _load_file(path: Path, rs: RuleSet, stack: tuple[Path, ...]) -> None:
             case s.Include(target):
                 _load_file(path.parent / target, rs, stack + (path,))
                 continue
-            case s.Param(name, value, unit):
+            case s.Param(name, value):
                 table = rs.params
                 if not math.isfinite(value):
                     raise fail(f"param {name} must be a finite number")
@@ -138,7 +138,7 @@ def _load_file(path: Path, rs: RuleSet, stack: tuple[Path, ...]) -> None:
                 table = rs.defs
             case s.Rule(name):
                 table = rs.rules
-            case s.RuleBookDecl(name, ranks):
+            case s.RuleBookDecl(name):
                 table = rs.rulebooks
                 decl = _rulebook(decl, fail)
         if name in rs.params or name in rs.defs or name in rs.rules or name in rs.rulebooks:

@@ -81,7 +81,7 @@ def _check(f: s.Formula, names: Names, bound: tuple[str, ...]) -> None:
         case s.Compare(left, _, right):
             _check_expr(left, names)
             _check_expr(right, names)
-        case s.Call(name, args):
+        case s.Call():
             _check_call(f, names, bound)
         case s.Not(child) | s.Previous(child) | s.Next(child):
             _check(child, names, bound)

@@ -1,0 +1,169 @@
+"""Reading CSV tables with located errors: every bad cell is reported by file, row and column.
+
+Shared by the highD and the plain trajectory readers. Rows are numbered as lines of the file, the
+header being row 1; a table is either read whole or not at all.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from stlkit.errors import DataError
+
+_EXACT = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+
+
+def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = ()) -> pd.DataFrame:
+    """Read a CSV file whose header is exactly `columns` (name -> "int", "float" or "text"), in order.
+
+    Every numeric cell must be a finite number, a whole one in "int" columns, and no cell may be
+    empty; otherwise a `DataError` names the row (the line number in the file, the header being
+    row 1), the values of the `keys` columns there, and the column. Blank lines at the end are
+    ignored. Numeric columns come back as float64 or int64, text columns as strings.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("no such file", file=str(path))
+    with open(path, newline="") as f:
+        header = f.readline().rstrip("\r\n")
+    if not header.strip():
+        raise DataError("the file is empty", file=str(path))
+    _check_header(path, header.split(","), list(columns))
+    dtype = {c: (str if kind == "text" else np.float64) for c, kind in columns.items()}
+    try:
+        df = pd.read_csv(path, dtype=dtype, skip_blank_lines=False, **_EXACT)
+    except pd.errors.ParserError as err:
+        found = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", str(err))
+        raise DataError(f"row {found[2]}: expected {found[1]} fields, found {found[3]}" if found else str(err),
+                        file=str(path)) from None
+    except ValueError:  # a token that is not a number; find it in the raw text
+        raw = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False)
+        checks = [(c, pd.to_numeric(raw[c], errors="coerce").isna().to_numpy(), _token_problem(raw, c, kind))
+                  for c, kind in columns.items() if kind != "text"]
+        raise require(path, raw, keys, checks, raising=False) or DataError("unreadable numbers", file=str(path))
+    filled = df.notna().any(axis=1).to_numpy()
+    df = df.iloc[: len(df) - int(np.argmax(filled[::-1])) if filled.any() else 0]
+    if df.empty:
+        raise DataError("the file has a header but no data rows", file=str(path))
+    checks = []
+    for c, kind in columns.items():
+        a = df[c].to_numpy()
+        if kind == "text":
+            checks.append((c, df[c].isna().to_numpy(), lambda i: "missing value"))
+        else:
+            bad = ~np.isfinite(a) | ((a != np.round(a)) if kind == "int" else False)
+            checks.append((c, bad, _raw_problem(path, c, kind)))
+    require(path, df, keys, checks)
+    return df.astype({c: np.int64 for c, kind in columns.items() if kind == "int"})
+
+
+Check = tuple[str, np.ndarray, Callable[[int], str]]  # (column, bad rows (R,), problem of row i)
+
+
+def require(path: Path, df: pd.DataFrame, keys: Sequence[str], checks: Sequence[Check], *,
+            raising: bool = True) -> DataError | None:
+    """Raise (or return) a `DataError` for the first row, in file order, that fails one of `checks`.
+
+    Each check is (column, bad (R,) bool, problem(row index) -> text); on a tie the first check wins.
+    """
+    first = None
+    for column, bad, problem in checks:
+        hit = np.flatnonzero(bad)
+        if len(hit) and (first is None or hit[0] < first[0]):
+            first = (int(hit[0]), column, problem)
+    if first is None:
+        return None
+    i, column, problem = first
+    err = DataError(f"row {i + 2}{_context(df, i, keys)}: column '{column}': {problem(i)}", file=str(path))
+    if raising:
+        raise err
+    return err
+
+
+def vehicle_rows(path: Path, df: pd.DataFrame, keys: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Order the rows by (id, frame) and check that each id's frames are unique and consecutive.
+
+    Returns the order (R,) and the row offsets (N + 1,) of the vehicles in that order.
+    """
+    frame, vid = df["frame"].to_numpy(), df["id"].to_numpy()
+    order = np.lexsort((frame, vid))
+    f, v = frame[order], vid[order]
+    same = v[1:] == v[:-1]
+    step = f[1:] - f[:-1]
+    bad = np.zeros(len(df), dtype=bool)
+    bad[order[1:][same & (step != 1)]] = True
+    back = np.empty(len(df), dtype=np.int64)
+    back[order[1:]] = order[:-1]  # the row before each row of the same id, in frame order
+
+    def problem(i: int) -> str:
+        j = back[i]
+        if frame[j] == frame[i]:
+            return f"duplicate of row {j + 2} (the same frame and id)"
+        return f"the frames of id {vid[i]} jump from {frame[j]} to {frame[i]}; an id's frames must be consecutive"
+
+    require(path, df, keys, [("frame", bad, problem)])
+    starts = np.flatnonzero(np.r_[True, ~same])
+    return order, np.r_[starts, len(df)].astype(np.int64)
+
+
+def _check_header(path: Path, got: list[str], expected: list[str]) -> None:
+    missing = [c for c in expected if c not in got]
+    extra = [c for c in got if c not in expected]
+    if missing or extra:
+        parts = ([f"missing column(s) {_names(missing)}"] if missing else []) + \
+                ([f"unexpected column(s) {_names(extra)}"] if extra else [])
+        raise DataError(f"row 1: {'; '.join(parts)}", file=str(path))
+    if got != expected:
+        k = next(k for k, (a, b) in enumerate(zip(got, expected)) if a != b)
+        raise DataError(f"row 1: column {k + 1} is '{got[k]}' where '{expected[k]}' belongs; the columns must be in "
+                        f"the order {', '.join(expected)}", file=str(path))
+
+
+def _names(cols: list[str]) -> str:
+    return ", ".join(repr(c) for c in cols)
+
+
+def _context(df: pd.DataFrame, i: int, keys: Sequence[str]) -> str:
+    parts = []
+    for k in keys:
+        v = df[k].iat[i]
+        if isinstance(v, (float, np.floating)):
+            if not np.isfinite(v) or v != round(v):
+                continue
+            v = int(v)
+        if isinstance(v, str) and not v:
+            continue
+        parts.append(f"{k} {v}")
+    return f" ({', '.join(parts)})" if parts else ""
+
+
+def _problem(token: str, kind: str) -> str:
+    if token == "":
+        return "missing value"
+    try:
+        value = float(token)
+    except ValueError:
+        return f"expected {'a whole' if kind == 'int' else 'a'} number, got {token!r}"
+    if np.isnan(value):
+        return f"expected a number, got {token!r}"
+    if np.isinf(value):
+        return f"expected a finite number, got {token!r}"
+    return f"expected a whole number, got {token!r}"
+
+
+def _token_problem(raw: pd.DataFrame, column: str, kind: str) -> Callable[[int], str]:
+    def problem(i: int) -> str:
+        token = raw[column].iat[i]
+        return _problem(token.strip() if isinstance(token, str) else "", kind)  # a blank line has no text at all
+    return problem
+
+
+def _raw_problem(path: Path, column: str, kind: str) -> Callable[[int], str]:
+    """The problem of one cell, told from its text (read again only when there is an error)."""
+    return lambda i: _token_problem(pd.read_csv(path, usecols=[column], dtype=str, keep_default_na=False,
+                                                skip_blank_lines=False), column, kind)(i)
