@@ -71,18 +71,17 @@ def _outer_body(f: s.Formula) -> s.Formula:
 
 
 def _calls(f: s.Formula) -> list[s.Call]:
+    """The calls of a formula outside nested quantifiers (their variables are bound there only)."""
     found: list[s.Call] = []
 
     def walk(node):
         if isinstance(node, s.Call):
             if node not in found:
                 found.append(node)
-            return
-        for name in getattr(node, "__dataclass_fields__", {}):
-            child = getattr(node, name)
-            if isinstance(child, (s.Not, s.And, s.Or, s.Implies, s.Iff, s.Always, s.Eventually, s.Historically,
-                                  s.Once, s.Previous, s.Next, s.Until, s.Since, s.Forall, s.Exists, s.Call)):
-                walk(child)
+        elif not isinstance(node, (s.Forall, s.Exists, s.Compare, s.Const)):
+            for name in ("child", "left", "right"):
+                if hasattr(node, name):
+                    walk(getattr(node, name))
 
     walk(f)
     return found

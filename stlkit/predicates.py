@@ -21,6 +21,7 @@ from stlkit.world import Road
 LONGITUDINAL = 200.0  # [m]
 LATERAL = 20.0  # [m]
 SPEED = 69.44  # [m/s] (250 km/h)
+ACCELERATION = 10.5  # [m/s²]
 ANGLE = np.pi  # [rad]
 
 REGISTRY = Registry()
@@ -197,6 +198,21 @@ def has_slow_moving_velocity(ctx, a):
 def has_queue_velocity(ctx, a):
     """v_a below 16.67 m/s (60 km/h). [speed]"""
     return scaled(16.67 - a.vx, SPEED)
+
+
+# --------------------------------------------------------------------------- acceleration
+
+
+@predicate(VEHICLE, params={"a_abrupt": -2.0})
+def brakes_abruptly(ctx, a):
+    """a decelerates harder than |a_abrupt|: a_abrupt - a_a. [acceleration]"""
+    return scaled(ctx.params["a_abrupt"] - a.ax, ACCELERATION)
+
+
+@predicate(VEHICLE, VEHICLE, params={"a_abrupt": -2.0})
+def brakes_abruptly_relative(ctx, a, b):
+    """a decelerates harder than b by more than |a_abrupt|: a_abrupt - (a_a - a_b). [acceleration]"""
+    return scaled(ctx.params["a_abrupt"] - (a.ax - b.ax), ACCELERATION)
 
 
 @predicate(VEHICLE, params={"speed_limit": 36.11})

@@ -14,7 +14,7 @@ from stlkit.registry import Trace
 from stlkit.world import Dense, Scenario
 
 #: The signals every vehicle view offers to the predicates.
-SIGNALS = ("x", "y", "vx", "vy", "heading", "hx", "hy")
+SIGNALS = ("x", "y", "vx", "vy", "ax", "heading", "hx", "hy")
 
 
 def extents(length: np.ndarray, width: np.ndarray, heading: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -35,7 +35,7 @@ def dense_signals(d: Dense, rotated: bool = False) -> dict[str, np.ndarray]:
     width = np.broadcast_to(d.width[:, None], d.x.shape)
     hx, hy = extents(length, width, d.heading if rotated else None)
     hx, hy = np.where(d.present, hx, np.nan), np.where(d.present, hy, np.nan)
-    return {"x": d.x, "y": d.y, "vx": d.vx, "vy": d.vy, "heading": d.heading, "hx": hx, "hy": hy}
+    return {"x": d.x, "y": d.y, "vx": d.vx, "vy": d.vy, "ax": d.ax, "heading": d.heading, "hx": hx, "hy": hy}
 
 
 @dataclass(frozen=True)

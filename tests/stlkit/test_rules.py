@@ -173,3 +173,32 @@ def test_explain_names_the_vehicle_and_the_predicate_values():
     assert p["in_front_of(ego, x)"] == pytest.approx(1 / 200)
     assert p["keeps_safe_distance_prec(ego, x)"] == pytest.approx((1 - 4) / 200)
     assert p["in_same_lane(ego, x)"] == pytest.approx(0.1325)
+
+
+# --------------------------------------------------------------------- R_G2 (optional)
+
+
+def braking_scene(leader_braking: float | None):
+    """The ego brakes at 4 m/s² from 25 m/s; a leader 40 m ahead brakes too (or there is none)."""
+    T = 30
+    t = t_axis(T)
+    vehicles = {1: {"x": 25 * t - 2 * t ** 2, "y": 1.75, "vx": 25 - 4 * t}}
+    if leader_braking is not None:
+        vehicles[2] = {"x": 44.5 + 25 * t - leader_braking / 2 * t ** 2, "y": 1.75, "vx": 25 - leader_braking * t}
+    return scenario_of(vehicles, DT)
+
+
+def test_braking_with_nobody_ahead_is_unnecessary():
+    # ax = -4 (np.gradient of vx, exact for a linear ramp): brakes_abruptly = (-2 + 4)/10.5.
+    v = verdict(braking_scene(None), "R_G2")
+    assert v.first_violation_frame == 0
+    assert v.robustness == pytest.approx(-2 / 10.5)
+
+
+def test_braking_with_the_leader_is_necessary():
+    assert verdict(braking_scene(4.0), "R_G2").satisfied  # relative deceleration 0
+
+
+def test_braking_much_harder_than_a_far_leader_is_unnecessary():
+    # Leader 40 m ahead at 0.5 m/s²: the ego keeps a safe distance and brakes 3.5 m/s² harder.
+    assert not verdict(braking_scene(0.5), "R_G2").satisfied
