@@ -32,7 +32,7 @@ def _block_reduce(a: np.ndarray, w: int, ufunc: np.ufunc, identity: float) -> np
     and a prefix scan, each computed with `ufunc.accumulate` over the blocks.
     """
     T = a.shape[-1]
-    blocks = -(-(T + w - 1) // w) + 1
+    blocks = -(-(T + w - 1) // w)  # the last window ends at sample T + w - 2
     padded = np.full(a.shape[:-1] + (blocks * w,), identity, dtype=a.dtype)
     padded[..., :T] = a
     shaped = padded.reshape(a.shape[:-1] + (blocks, w))
@@ -86,7 +86,7 @@ def _combine(u1, m1, u2, m2):
 def _until_blocks(phi: np.ndarray, psi: np.ndarray, w: int) -> np.ndarray:
     """u[..., t] = max over k in [t, t+w-1] of min(psi[k], min phi[t .. k-1]), identity-padded."""
     T = phi.shape[-1]
-    blocks = -(-(T + w - 1) // w) + 1
+    blocks = -(-(T + w - 1) // w)  # the last window ends at sample T + w - 2
     shape = phi.shape[:-1] + (blocks, w)
     pphi = np.full(phi.shape[:-1] + (blocks * w,), np.inf)
     ppsi = np.full(pphi.shape, -np.inf)
