@@ -1,0 +1,63 @@
+"""The rewards a critic learns from: a rule's robustness, and the progression towards the goal.
+
+Every reward is per executed 0.1 s step, from the `info` of `planner.sim.ReplayEnv.step`, which
+holds the n samples the step executed (n = 5, fewer when the episode ends inside the step). One
+training phase learns one rule, so a phase's reward is that rule's robustness plus progression:
+
+    r_k = 10 · clip(ρ_rule(k), -1, 1) + 8 · p_k
+
+The robustness reward alone would make the value fall towards the goal for no reason of the
+rule's: an episode ends there, so fewer steps remain in which to collect reward. The progression
+reward p_k (`progress_reward`; the paper's TrajectoryProgressionRewardComputer) pays for the
+extent and the rate of the ego's advance towards the goal. The extent grows towards the goal and
+so makes up for part of the steps that are lost (at 15 m/s V peaks about 220 m before the goal);
+in the last 100–150 m nothing paid per step can make up for them, and V falls there alike for
+every state that near its goal. docs/learning.md has the profile, and says why the episode's end
+is not paid instead.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ROBUSTNESS_WEIGHT = 10.0
+PROGRESS_WEIGHT = 8.0
+REFERENCE_DISTANCE = 350.0  # [m] the farthest an episode starts from its goal
+REFERENCE_SPEED = 30.0  # [m/s] the planner's desired speed
+RATE_SHARE = 0.5  # share of the rate in the progression reward; the extent gets the rest
+
+
+def robustness_reward(info: dict, rule: str) -> np.ndarray:
+    """10 · ρ at each executed step, (n,): the rule's body robustness on the ego's history so far,
+    clipped to [-1, 1] (the environment clips it already; hand-made infos are clipped here)."""
+    try:
+        rho = info["robustness"][rule]
+    except KeyError:
+        raise KeyError(f"the info holds no robustness of {rule!r}, only of {sorted(info['robustness'])}") from None
+    return ROBUSTNESS_WEIGHT * np.clip(np.asarray(rho, dtype=float), -1.0, 1.0)
+
+
+def progress_reward(info: dict, goal_x: float, *, reference_distance: float = REFERENCE_DISTANCE,
+                    reference_speed: float = REFERENCE_SPEED, rate_share: float = RATE_SHARE) -> np.ndarray:
+    """8 · p at each executed step, (n,), for the goal line x = goal_x [m]:
+
+        e_k = clip(1 - (goal_x - x_k) / 350 m, 0, 1)     the extent: 0 at 350 m or more, 1 at the goal
+        q_k = clip(vx_k / 30 m/s, 0, 1)                    the rate of advance
+        p_k = (1 - λ) e_k + λ q_k,   λ = 0.5
+
+    The rate pays for driving towards the goal at all; the extent pays more the nearer the goal,
+    so that the reward per step rises as the steps left to earn it become fewer. The extent is
+    measured back from the goal over a fixed 350 m (the farthest start) rather than as the share
+    of this episode's route, because the critic sees where the goal is but not where the episode
+    began: the reward is a function of the state.
+    """
+    x = np.asarray(info["ego"]["x"], dtype=float)
+    vx = np.asarray(info["ego"]["vx"], dtype=float)
+    extent = np.clip(1.0 - (goal_x - x) / reference_distance, 0.0, 1.0)
+    rate = np.clip(vx / reference_speed, 0.0, 1.0)
+    return PROGRESS_WEIGHT * ((1.0 - rate_share) * extent + rate_share * rate)
+
+
+def step_rewards(info: dict, rule: str, goal_x: float) -> np.ndarray:
+    """The reward of each executed step of a training phase for `rule`, (n,)."""
+    return robustness_reward(info, rule) + progress_reward(info, goal_x)

@@ -1,0 +1,373 @@
+"""Train the critic of one rule: the planner drives, and the critic learns the value of what it sees.
+
+An actor-critic whose actor is the lattice planner (cleanrl's layout: one file, top to bottom).
+The baseline planner, with the current critic added to its cost as -w·V, drives episodes in
+recorded traffic greedily; a new episode draws its scenario, start, goal and sign at random. Every
+executed 0.1 s step is a transition (the environment executes five per planning cycle) whose
+reward is the rule's robustness plus the progression towards the goal (`learning.rewards`).
+After each rollout of 256 steps the critic is fitted to TD(λ) targets (GAE, γ = 0.99) by 8 epochs
+of minibatches of 32. One run per rule; each gives its own critic, and the planner combines any
+number of them with weights.
+
+The run folder holds `config.json`, `metrics.csv` (one row per update), `checkpoint.pt` (the
+latest, written atomically), `critic.pt` (the final critic) and `curves.png`. A checkpoint ends the
+episode in progress (cut off, so its last target bootstraps from V): the environment then holds
+nothing that a checkpoint lacks, and a resumed run draws, drives and fits exactly what the
+uninterrupted run would have.
+
+    stlkit train --rule R_I6 --steps 20000 --out runs/i6      (or python -m learning.train ...)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import random
+import time
+from collections import deque
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from learning.agent import POINTS, CriticCost
+from learning.checkpoint import load_checkpoint, restore, rng_state, save_checkpoint, set_rng_state
+from learning.critic import Critic
+from learning.graph import Graph, StateBatch, build_graph
+from learning.rewards import step_rewards
+from learning.td import explained_variance, fit_value, gae, make_optimizer
+from planner.lattice import PlannerConfig
+from planner.plan import baseline
+from planner.sim import EnvConfig, ReplayEnv
+from stlkit.errors import DataError, UsageError
+
+
+@dataclass
+class Args:
+    rule: str = "R_I6"
+    """the rule whose robustness is the reward (R_G1, R_I6, R_I2, or any rule of the rule files)"""
+    steps: int = 20000
+    """environment steps of 0.1 s to train for, rounded up to whole rollouts"""
+    out: Path = Path("runs/critic")
+    """the run folder"""
+    seed: int = 0
+    """seed of the critic's initial weights, the generated traffic, the episodes and the minibatches"""
+    resume: bool = False
+    """continue the run in the run folder from its last checkpoint"""
+    scenarios: Path | None = None
+    """a folder of highD recordings to drive in; default: generated traffic"""
+    threads: int = 1
+    """torch threads"""
+    rollout: int = 256
+    """environment steps per update"""
+    epochs: int = 8
+    """passes over a rollout per update"""
+    batch_size: int = 32
+    """states per minibatch"""
+    lr: float = 5e-4
+    """Adam learning rate"""
+    weight_decay: float = 1e-3
+    """Adam weight decay"""
+    gamma: float = 0.99
+    """discount per 0.1 s step"""
+    lam: float = 0.95
+    """GAE λ of the TD(λ) targets"""
+    max_grad_norm: float = 0.5
+    """gradient norm clip"""
+    value_weight: float = 0.1
+    """weight w of the critic's cost -w·V in the planner that drives"""
+    value_scale: float = 100.0
+    """the critic's output scale, that of the returns (hundreds)"""
+    checkpoint_every: int = 8
+    """updates between checkpoints (each ends the episode in progress)"""
+    level: int = 1
+    """sampling level of the planner"""
+    time_limit: float = 40.0
+    """[s] episode time limit"""
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        self.scenarios = None if self.scenarios is None else Path(self.scenarios)
+        positive = {"steps": self.steps, "threads": self.threads, "rollout": self.rollout, "epochs": self.epochs,
+                    "batch_size": self.batch_size, "checkpoint_every": self.checkpoint_every}
+        for name, value in positive.items():
+            if not (isinstance(value, int) and value >= 1):
+                raise UsageError(f"--{name.replace('_', '-')} must be a positive integer, got {value!r}")
+        checks = [("seed", isinstance(self.seed, int) and self.seed >= 0, "a non-negative integer"),
+                  ("lr", self.lr > 0, "positive"), ("weight_decay", self.weight_decay >= 0, "non-negative"),
+                  ("gamma", 0 < self.gamma <= 1, "in (0, 1]"), ("lam", 0 <= self.lam <= 1, "in [0, 1]"),
+                  ("max_grad_norm", self.max_grad_norm > 0, "positive"),
+                  ("value_weight", self.value_weight >= 0, "non-negative"),
+                  ("value_scale", self.value_scale > 0, "positive"), ("level", self.level in (0, 1, 2, 3), "0-3"),
+                  ("time_limit", self.time_limit > 0, "positive")]
+        for name, ok, what in checks:
+            if not ok:
+                raise UsageError(f"--{name.replace('_', '-')} must be {what}, got {getattr(self, name)!r}")
+        if self.scenarios is not None and not self.scenarios.is_dir():
+            raise UsageError(f"--scenarios {self.scenarios}: not a folder of recordings")
+        from stlkit.program import load_rules
+
+        rules = sorted(load_rules().rules)
+        if self.rule not in rules:
+            raise UsageError(f"--rule {self.rule!r} is not a rule; the rules are {', '.join(rules)}")
+
+
+METRICS = ("step", "explained_variance", "episode_reward_mean", "value_loss", "steps_per_second")
+#: Options that may differ when a run is resumed: they do not change what it computes.
+RESUMABLE = ("steps", "resume", "threads", "out")
+
+#: A reward: the reward of each executed step of a step's info, (n,), given the episode's goal x [m].
+Reward = Callable[[dict, float], np.ndarray]
+
+
+def training_traffic(seed: int) -> list:
+    """The default traffic to train in: three generated 10-minute recordings, both directions each.
+
+    One with slow trucks to overtake (the no-overtaking rule, and driving faster than traffic on the
+    left), one dense with close cut-ins and hard braking (the safe distance), and a two-lane road
+    whose left lane is a queue (the exceptions of driving faster than the left lane).
+    """
+    from stlkit.generator import GeneratorConfig, generate_recording
+
+    configs = [GeneratorConfig(duration=600.0, seed=seed, density=16.0, slow_trucks=0.5),
+               GeneratorConfig(duration=600.0, seed=seed, density=24.0, cut_ins=0.2, hard_braking=2.0),
+               GeneratorConfig(duration=600.0, seed=seed, lanes=2, density=14.0, congested_left=12.0)]
+    return [s for k, c in enumerate(configs, 1) for s in generate_recording(c, recording_id=k)]
+
+
+def read_traffic(folder: Path) -> list:
+    """Every driving direction of every recording in a folder."""
+    from stlkit.recordings import read_scenarios, recording_files
+
+    scenarios = [s for path in recording_files(folder) for s in read_scenarios(path) if s.traffic.num_vehicles]
+    if not scenarios:
+        raise UsageError(f"--scenarios {folder}: the recordings hold no vehicles")
+    return scenarios
+
+
+def executed_states(env: ReplayEnv, info: dict) -> StateBatch:
+    """The states of the samples a step executed, (n,): the ego there, among the others at those samples."""
+    frames = np.asarray(info["frame"])  # (n,) episode samples
+    traffic, t0, t1 = env.scenario.traffic, int(frames[0]), int(frames[-1]) + 1
+    others = traffic.window(t0, t1, np.flatnonzero((traffic.start < t1) & (traffic.end > t0)))  # (N, n)
+    e = info["ego"]
+    return StateBatch.from_dense(env.scenario.road, others, frames - t0, x=e["x"], y=e["y"], vx=e["vx"], vy=e["vy"],
+                                 ax=e["ax"], yaw_rate=e["yaw_rate"], heading=e["heading"], goal_x=env.setup.goal_x,
+                                 goal_y=env.setup.ego.y)
+
+
+@torch.no_grad()
+def values(critic: Critic, graph: Graph) -> np.ndarray:
+    """V of every state of a graph, (B,)."""
+    return critic(graph).double().numpy()
+
+
+def run_config(args: Args, scenarios: Sequence | None) -> dict:
+    """What the run computes, as plain values: written to config.json and into every checkpoint."""
+    config = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}
+    config["scenarios"] = (f"{len(scenarios)} given" if scenarios is not None else
+                           str(args.scenarios) if args.scenarios is not None else "generated")
+    return {**config, "points": list(POINTS), "reduce": "mean", "metrics": list(METRICS)}
+
+
+def resume_from(run: Path, config: dict, critic: Critic, optimizer: torch.optim.Optimizer,
+                rng: np.random.Generator) -> int:
+    """Load the run's last checkpoint into the critic, the optimizer and the generators; its step.
+
+    Refuses a checkpoint of another run (other options than RESUMABLE) with a DataError, and drops
+    the metrics rows written after the checkpoint, which the resumed run computes again.
+    """
+    path = run / "checkpoint.pt"
+    ck = load_checkpoint(path)
+    differ = {k: (ck["config"].get(k), v) for k, v in config.items()
+              if k not in RESUMABLE and ck["config"].get(k) != v}
+    if differ:
+        shown = ", ".join(f"{k}: {a!r} there, {b!r} here" for k, (a, b) in sorted(differ.items()))
+        raise DataError(f"the checkpoint belongs to another run ({shown})", file=str(path))
+    restore(ck, critic, optimizer)
+    set_rng_state(ck["rng"], rng)
+    rows = [r for r in read_metrics(run / "metrics.csv") if int(r["step"]) <= ck["step"]]
+    write_metrics(run / "metrics.csv", rows)
+    return int(ck["step"])
+
+
+def read_metrics(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def write_metrics(path: Path, rows: list[dict]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, METRICS)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def append_metrics(path: Path, row: dict) -> None:
+    with path.open("a", newline="") as f:
+        csv.DictWriter(f, METRICS).writerow(row)
+
+
+def trailing_mean(y: np.ndarray, n: int) -> np.ndarray:
+    """The mean of the last n values up to each one, NaNs left out (NaN where all n are)."""
+    ok = np.isfinite(y)
+    total = np.concatenate([[0.0], np.cumsum(np.where(ok, y, 0.0))])  # (len + 1,)
+    count = np.concatenate([[0], np.cumsum(ok)])
+    i = np.arange(1, len(y) + 1)
+    j = np.maximum(i - n, 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (total[i] - total[j]) / (count[i] - count[j])
+
+
+def plot_curves(run: Path) -> Path:
+    """curves.png: explained variance and episode reward mean over the training steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_metrics(run / "metrics.csv")
+    step = [int(r["step"]) for r in rows]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
+    for ax, key, label in zip(axes, ("explained_variance", "episode_reward_mean"),
+                              ("explained variance", "episode reward mean")):
+        y = np.array([float(r[key]) for r in rows])
+        ax.plot(step, y, marker=".", lw=0.8, alpha=0.45, label="per update")
+        ax.plot(step, trailing_mean(y, 10), lw=2, color="C0", label="mean of the last 10 updates")
+        ax.set(xlabel="environment step", ylabel=label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="lower right", fontsize="small")
+    axes[0].set_ylim(min(-0.1, axes[0].get_ylim()[0]), 1.05)
+    fig.suptitle(f"{run.name}: {json.loads((run / 'config.json').read_text())['rule']}")
+    fig.savefig(run / "curves.png", dpi=110)
+    plt.close(fig)
+    return run / "curves.png"
+
+
+def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
+          reward: Reward | None = None) -> Path:
+    """Run (or resume) a training run; returns its folder.
+
+    `scenarios` (recordings as Scenarios, or TrainingScenarios driven as they are) replace the
+    default traffic; `reward` replaces the rule's reward (for tests: a toy reward).
+    """
+    run = args.out
+    config = run_config(args, scenarios)
+    reward = reward or (lambda info, goal_x: step_rewards(info, args.rule, goal_x))
+
+    # Seeding: the critic's weights from torch's generator; every other draw (episodes, minibatches)
+    # from one NumPy generator, whose state every checkpoint keeps.
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
+    rng = np.random.default_rng(args.seed)
+    critic = Critic(value_scale=args.value_scale)
+    optimizer = make_optimizer(critic, args.lr, args.weight_decay)
+
+    if args.resume:
+        if not (run / "checkpoint.pt").exists():
+            raise UsageError(f"{run}: no checkpoint.pt to resume from; start the run without --resume")
+        step = resume_from(run, config, critic, optimizer, rng)
+    else:
+        if (run / "checkpoint.pt").exists() or (run / "metrics.csv").exists():
+            raise UsageError(f"{run} already holds a run: --resume continues it, or choose another --out")
+        run.mkdir(parents=True, exist_ok=True)
+        write_metrics(run / "metrics.csv", [])
+        step = 0
+    (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+
+    # The actor: the baseline planner (standard costs and the immediate rule cost) with the
+    # current critic as a value cost. The critic is the same object the optimizer updates.
+    value = CriticCost(critic, POINTS, "mean", name=f"value_{args.rule}")
+    planner = baseline(PlannerConfig(level=args.level), critics=[(value, args.value_weight)])
+    traffic = scenarios if scenarios is not None else (
+        read_traffic(args.scenarios) if args.scenarios is not None else training_traffic(args.seed))
+    env = ReplayEnv(traffic, planner, EnvConfig(time_limit=args.time_limit, rules=(args.rule,)))
+
+    def reset() -> Graph:
+        """A new episode (scenario, start, goal and sign drawn from its seed); the graph of its start."""
+        _, info = env.reset(seed=int(rng.integers(2**31)))
+        return build_graph(executed_states(env, info), hops=len(critic.convs))
+
+    def macro_step() -> list[tuple[Graph, float, bool, bool]]:
+        """One planning cycle: (next state, reward, terminated, truncated) of each step it executed."""
+        _, _, terminated, truncated, info = env.step(None)
+        g = build_graph(executed_states(env, info), hops=len(critic.convs))  # the n states reached
+        r = reward(info, env.setup.goal_x)  # (n,)
+        n = len(r)
+        return [(g.subset([k]), float(r[k]), terminated and k == n - 1, truncated and k == n - 1) for k in range(n)]
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.steps, initial=min(step, args.steps), unit="step", dynamic_ncols=True)
+    state: Graph | None = None  # the current state; None: start a new episode
+    pending: deque = deque()  # steps of the last planning cycle not yet taken into a rollout
+    episode_return = 0.0
+    T = args.rollout
+    while step < args.steps:
+        # ALGO LOGIC: a rollout of T environment steps, greedily driven by the planner
+        started = time.perf_counter()
+        states, nexts = [], []  # (T,) graphs of s_t and s_{t+1}
+        rewards, terminated, truncated = np.zeros(T), np.zeros(T, dtype=bool), np.zeros(T, dtype=bool)
+        finished = []  # returns of the episodes that ended in this rollout
+        for t in range(T):
+            if state is None:
+                state, pending, episode_return = reset(), deque(), 0.0
+            if not pending:
+                pending.extend(macro_step())
+            nxt, rewards[t], terminated[t], truncated[t] = pending.popleft()
+            states.append(state)
+            nexts.append(nxt)  # after a truncation, the state the episode was cut off in
+            episode_return += rewards[t]
+            if terminated[t] or truncated[t]:
+                finished.append(episode_return)
+                state = None
+            else:
+                state = nxt
+            if bar is not None:
+                bar.update(1)
+        step += T
+        update = step // T
+        checkpoint = update % args.checkpoint_every == 0 or step >= args.steps
+        if checkpoint and state is not None:  # the checkpoint cuts the episode in progress off
+            truncated[-1], state = True, None
+
+        # ALGO LOGIC: TD(λ) targets from the values before the update, then the fit
+        rollout = Graph.cat(states)
+        v, v_next = values(critic, rollout), values(critic, Graph.cat(nexts))  # (T,) each
+        _, returns = gae(rewards, v, v_next, terminated, truncated, args.gamma, args.lam)
+        ev = explained_variance(v, returns)
+        stats = fit_value(critic, rollout, returns, optimizer, args.max_grad_norm, epochs=args.epochs,
+                          batch_size=args.batch_size, rng=rng)
+
+        # Logging and checkpoints
+        row = {"step": step, "explained_variance": ev,
+               "episode_reward_mean": float(np.mean(finished)) if finished else math.nan,
+               "value_loss": stats["value_loss"], "steps_per_second": T / (time.perf_counter() - started)}
+        append_metrics(run / "metrics.csv", row)
+        if checkpoint:
+            save_checkpoint(run / "checkpoint.pt", critic, optimizer, step=step, config=config, rng=rng_state(rng))
+        if bar is not None:
+            bar.set_postfix(ev=f"{ev:.3f}", reward=f"{row['episode_reward_mean']:.1f}", refresh=False)
+    if bar is not None:
+        bar.close()
+
+    save_checkpoint(run / "critic.pt", critic, step=step, config=config, rng=rng_state(rng))
+    plot_curves(run)
+    return run
+
+
+if __name__ == "__main__":
+    import sys
+
+    from stlkit.cli import main
+
+    sys.exit(main(["train", *sys.argv[1:]]))

@@ -1,0 +1,134 @@
+"""The trainer on real environment steps: the run folder, resume, refusals, a toy value it learns, the CLI."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import learning.train as trainer
+from learning.agent import load_critic_cost
+from learning.train import METRICS, Args, read_metrics, train
+from stlkit.cli import main as stlkit
+from stlkit.errors import DataError, UsageError
+from stlkit.generator import GeneratorConfig, generate_recording
+from stlkit.highd import write_recording
+
+# Small runs: rollouts of 32 steps (six or seven planning cycles), two epochs.
+SMALL = dict(rule="R_I6", rollout=32, epochs=2, checkpoint_every=2, seed=3)
+
+
+@pytest.fixture(scope="module")
+def traffic():
+    """A minute of dense generated traffic, both directions."""
+    return generate_recording(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)
+
+
+def metrics(run):
+    """The rows of metrics.csv without the wall-time column."""
+    return [{k: v for k, v in r.items() if k != "steps_per_second"} for r in read_metrics(run / "metrics.csv")]
+
+
+def test_a_tiny_run_writes_the_run_folder(traffic, tmp_path):
+    run = train(Args(steps=64, out=tmp_path / "run", **SMALL), traffic, progress=False)
+    assert run == tmp_path / "run"
+    assert {p.name for p in run.iterdir()} >= {"config.json", "metrics.csv", "checkpoint.pt", "critic.pt", "curves.png"}
+    with (run / "metrics.csv").open() as f:
+        assert next(csv.reader(f)) == list(METRICS)
+    rows = read_metrics(run / "metrics.csv")
+    assert [int(r["step"]) for r in rows] == [32, 64]
+    assert all(np.isfinite(float(r[k])) for r in rows for k in ("explained_variance", "value_loss", "steps_per_second"))
+    config = json.loads((run / "config.json").read_text())
+    assert config["rule"] == "R_I6" and config["rollout"] == 32 and config["scenarios"] == "2 given"
+    cost = load_critic_cost(run)
+    assert cost.name == "value_R_I6" and cost.points.tolist() == [5, 10, 15, 20]
+
+
+def test_resuming_an_interrupted_run_gives_the_metrics_of_an_uninterrupted_one(traffic, tmp_path, monkeypatch):
+    whole = train(Args(steps=128, out=tmp_path / "whole", **SMALL), traffic, progress=False)
+
+    fit, calls = trainer.fit_value, []
+
+    def killed_at_the_fourth_update(*a, **k):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return fit(*a, **k)
+
+    monkeypatch.setattr(trainer, "fit_value", killed_at_the_fourth_update)
+    with pytest.raises(KeyboardInterrupt):
+        train(Args(steps=128, out=tmp_path / "killed", **SMALL), traffic, progress=False)
+    monkeypatch.setattr(trainer, "fit_value", fit)
+    # Three updates logged, the checkpoint of the second one on disk: the third is done again.
+    assert len(metrics(tmp_path / "killed")) == 3 and torch.load(tmp_path / "killed" / "checkpoint.pt")["step"] == 64
+    resumed = train(Args(steps=128, out=tmp_path / "killed", resume=True, **SMALL), traffic, progress=False)
+    assert metrics(resumed) == metrics(whole) and len(metrics(whole)) == 4
+    a, b = torch.load(whole / "critic.pt"), torch.load(resumed / "critic.pt")
+    assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
+
+
+def test_a_resumed_run_can_be_extended(traffic, tmp_path):
+    run = train(Args(steps=32, out=tmp_path / "run", **SMALL), traffic, progress=False)
+    train(Args(steps=64, out=run, resume=True, **SMALL), traffic, progress=False)
+    assert [r["step"] for r in metrics(run)] == ["32", "64"]
+
+
+def test_corrupt_foreign_and_missing_checkpoints_are_refused(traffic, tmp_path):
+    run = train(Args(steps=32, out=tmp_path / "run", **SMALL), traffic, progress=False)
+    with pytest.raises(UsageError, match="already holds a run"):
+        train(Args(steps=32, out=run, **SMALL), traffic, progress=False)
+    with pytest.raises(DataError, match="another run.*rule: 'R_I6' there, 'R_G1' here"):
+        train(Args(steps=64, out=run, resume=True, **{**SMALL, "rule": "R_G1"}), traffic, progress=False)
+    data = bytearray((run / "checkpoint.pt").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (run / "checkpoint.pt").write_bytes(bytes(data))
+    with pytest.raises(DataError, match="checkpoint.pt.*corrupt"):
+        train(Args(steps=64, out=run, resume=True, **SMALL), traffic, progress=False)
+    torch.save({"state_dict": {}}, run / "checkpoint.pt")
+    with pytest.raises(DataError, match="not an stlkit critic checkpoint"):
+        train(Args(steps=64, out=run, resume=True, **SMALL), traffic, progress=False)
+    with pytest.raises(UsageError, match="no checkpoint.pt to resume"):
+        train(Args(steps=64, out=tmp_path / "empty", resume=True, **SMALL), traffic, progress=False)
+
+
+def test_a_toy_value_that_the_state_explains_is_learnt_quickly(tmp_path):
+    # Paid 1 per 10 m of advance and undiscounted, the return is the distance still to go to the
+    # goal / 10 m, which the critic reads off the goal-distance feature. Light traffic, so that no
+    # collision cuts an episode short of its goal.
+    light = generate_recording(GeneratorConfig(duration=60.0, seed=5, density=8.0), 1)
+
+    def advance(info, goal_x):
+        return np.asarray(info["ego"]["vx"]) * 0.1 / 10.0
+
+    args = Args(steps=1280, out=tmp_path / "toy", rollout=128, gamma=1.0, value_scale=10.0, value_weight=0.0,
+                checkpoint_every=100, seed=2)
+    ev = [float(r["explained_variance"]) for r in read_metrics(train(args, light, False, advance) / "metrics.csv")]
+    assert ev[0] < 0.5 and min(ev[-3:]) > 0.9, ev
+
+
+def test_bad_options_are_usage_errors(tmp_path):
+    with pytest.raises(UsageError, match="--steps must be a positive integer"):
+        Args(steps=0)
+    with pytest.raises(UsageError, match="R_X9.*R_G1"):
+        Args(rule="R_X9")
+    with pytest.raises(UsageError, match="--gamma"):
+        Args(gamma=1.5)
+    with pytest.raises(UsageError, match="not a folder"):
+        Args(scenarios=tmp_path / "nowhere")
+
+
+def test_the_command_trains_on_a_folder_of_recordings(tmp_path, capsys):
+    (tmp_path / "data").mkdir()
+    write_recording(generate_recording(GeneratorConfig(duration=50.0, seed=2, density=15.0), 1),
+                    tmp_path / "data" / "01_tracks.csv")
+    out = tmp_path / "run"
+    assert stlkit(["train", "--rule", "R_G1", "--steps", "32", "--rollout", "32", "--epochs", "1",
+                   "--scenarios", str(tmp_path / "data"), "--out", str(out), "--seed", "4"]) == 0
+    assert "32 steps; explained variance" in capsys.readouterr().out
+    assert json.loads((out / "config.json").read_text())["scenarios"] == str(tmp_path / "data")
+    assert stlkit(["train", "--rule", "R_G1", "--steps", "32", "--out", str(out)]) == 2  # a run is there
+    assert "--resume continues it" in capsys.readouterr().err
+    assert stlkit(["train", "--steps", "-5"]) == 2
+    assert stlkit(["train", "--rule", "R_X9"]) == 2
+    assert "is not a rule" in capsys.readouterr().err
