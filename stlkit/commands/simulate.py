@@ -6,15 +6,16 @@ the vehicles, the ego's path and the candidate fan at a few replanning steps) an
 `episode.gif`.
 """
 
-HELP = "drive an ego through a recording with the baseline planner; write the episode, a summary and a picture"
+HELP = "drive an ego through a recording with the baseline planner (and trained critics); write the episode, a summary and a picture"
 
 
 def add_arguments(p) -> None:
     p.add_argument("recording", metavar="RECORDING", help="NN_tracks.csv (highD) or a plain trajectory .csv")
     p.add_argument("--planner", choices=("baseline",), default="baseline",
                    help="baseline: standard costs and the immediate rule-robustness cost (default)")
-    p.add_argument("--critic", action="append", metavar="RUN_DIR", default=[],
-                   help="add a trained critic's value to the cost (repeatable)")
+    p.add_argument("--critic", action="append", metavar="RUN_DIR[:WEIGHT]", default=[],
+                   help="add a trained critic's value V to the cost as -WEIGHT*V (repeatable); a training run "
+                        "folder or its critic.pt; WEIGHT defaults to the one the critic was trained with")
     p.add_argument("--seed", type=int, default=0, help="seed of the scenario, start, goal and sign (default 0)")
     p.add_argument("--out", metavar="DIR", default="simulation", help="output folder (default: simulation)")
     p.add_argument("--animate", action="store_true", help="also write an animated GIF (needs pillow)")
@@ -27,6 +28,29 @@ def add_arguments(p) -> None:
     p.add_argument("--time-limit", type=float, default=40.0, metavar="SEC", help="episode time limit [s] (default 40)")
 
 
+def _critic(spec: str):
+    """(critic cost, weight) from RUN_DIR[:WEIGHT]."""
+    import json
+    from pathlib import Path
+
+    from stlkit.errors import UsageError
+
+    path, sep, weight = spec.rpartition(":") if ":" in spec else (spec, "", "")
+    if not Path(path).exists():
+        raise UsageError(f"--critic {spec!r}: no training run or checkpoint at {path}")
+    if sep:
+        try:
+            w = float(weight)
+        except ValueError:
+            raise UsageError(f"--critic {spec!r}: the weight {weight!r} is not a number") from None
+    else:
+        config = Path(path) / "config.json" if Path(path).is_dir() else Path(path).with_name("config.json")
+        w = json.loads(config.read_text()).get("value_weight", 0.1) if config.is_file() else 0.1
+    from learning.agent import load_critic_cost
+
+    return load_critic_cost(path), w
+
+
 def run(args) -> int:
     import json
     from dataclasses import replace
@@ -34,8 +58,6 @@ def run(args) -> int:
 
     from stlkit.errors import UsageError
 
-    if args.critic:
-        raise UsageError("--critic: learned critics are not available yet; run without --critic for the baseline")
     if args.seed < 0:
         raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
     if not args.time_limit > 0:
@@ -62,7 +84,8 @@ def run(args) -> int:
     if not scenarios:
         raise UsageError(f"{path}: the recording holds no vehicles")
 
-    planner = baseline(PlannerConfig(level=args.level), rulebook_mode=args.rulebook)
+    critics = [_critic(spec) for spec in args.critic]
+    planner = baseline(PlannerConfig(level=args.level), rulebook_mode=args.rulebook, critics=critics)
     env = ReplayEnv(scenarios, planner, EnvConfig(time_limit=args.time_limit))
     obs, info = env.reset(seed=args.seed)  # the cutter's TraceError names what does not fit
     fans = []  # (episode sample, x (B, K), y (B, K), valid (B,), chosen index) per replanning step
