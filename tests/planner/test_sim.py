@@ -193,4 +193,4 @@ def test_stlkit_simulate_writes_the_episode_a_summary_and_a_picture(traffic, tmp
     status, verdicts = check_json(out / "episode.csv", summary["ego_id"])
     assert verdicts["R_G1"]["satisfied"] == summary["rules"]["R_G1"]["satisfied"]
     assert stlkit(["simulate", str(tmp_path / "01_tracks.csv"), "--critic", str(out)]) == 2
-    assert "not available yet" in capsys.readouterr().err
+    assert "no such checkpoint file" in capsys.readouterr().err  # a folder that is no training run
