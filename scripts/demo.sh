@@ -1,10 +1,6 @@
 #!/usr/bin/env bash
-# The demo: check the shipped example rules and evaluate a formula over example signals.
+# The demo: generate traffic, check it against the rules, and compare the baseline planner with the
+# learned one (the critics shipped in the package). Writes its recording and pictures into out/demo/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bin=.venv/bin
-echo "== stlkit parse examples/speed.stl (core language)"
-$bin/stlkit parse --core examples/speed.stl
-echo
-echo "== stlkit eval over examples/signals.csv"
-$bin/stlkit eval "G[0, 1](speed < 33) & (gap < 10 -> F[0, 1](accel < 0))" examples/signals.csv --dt 0.1 | head -15
+OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/stlkit demo --out out/demo "$@"

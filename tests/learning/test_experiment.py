@@ -1,0 +1,166 @@
+"""The experiment: a tiny run end to end, the statistics against hand examples, the scenario set."""
+
+import json
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from learning.evaluation import Episode, back_in_rightmost_lane, bootstrap, rulebook_comparison
+from learning.scenario_set import LEAD, build_generated, plan_windows
+from stlkit.world import Road
+
+FIGURES = ("explained_variance.png", "episode_reward_mean.png", "heatmap_R_I2.png", "heatmap_R_I6.png",
+           "heatmap_R_G1.png", "truck_and_sign.png")
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """Four windows, one rollout of training per phase: every step of the experiment, in seconds."""
+    from learning.experiment import ExperimentConfig, run
+
+    out = tmp_path_factory.mktemp("experiment")
+    lines = []
+    results = run(ExperimentConfig(out=out, scenarios=4, steps=256, seed=3), log=lines.append)
+    return out, results, lines
+
+
+def test_tiny_experiment_writes_results_and_figures(tiny):
+    out, results, lines = tiny
+    on_disk = json.loads((out / "results.json").read_text())
+    assert on_disk == results
+    assert set(results) >= {"config", "scenarios", "training", "evaluation", "truck_and_sign", "heatmaps", "targets",
+                            "timings"}
+    assert results["scenarios"]["train"] + results["scenarios"]["held_out"] == 4
+    assert set(results["training"]) == {"R_I2", "R_I6", "R_G1"}
+    n = results["scenarios"]["held_out"]
+    for planner in ("baseline", "learned"):
+        s = results["evaluation"]["summary"][planner]
+        assert s["episodes"] == n
+        for rule in ("R_G1", "R_I6", "R_I2"):
+            assert set(s["rules"][rule]) == {"violations", "violation_share", "violation_share_ci",
+                                             "mean_min_robustness", "mean_min_robustness_ci", "mean_violation_s"}
+        assert {"collisions", "goal_reached", "mean_time_to_goal_s", "R_I6_back_in_lane"} <= set(s)
+    c = results["evaluation"]["comparison"]
+    assert c["better"] + c["equal"] + c["worse"] == n
+    assert all(isinstance(t["met"], bool) and t["detail"] for t in results["targets"])
+    assert len(results["targets"]) == 8
+    assert set(results["heatmaps"]["R_I6"]["fall"]["lanes"]) == {"0", "1", "2"}
+    for name in FIGURES:
+        assert (out / "figures" / name).stat().st_size > 1000
+    text = (out / "results.md").read_text()
+    for heading in ("## Targets", "## Training", "## Held-out episodes", "## Truck and sign", "## Heatmaps"):
+        assert heading in text
+    assert "256 steps per phase instead of 20 000" in text
+    assert any("phase R_I6" in line for line in lines)
+
+
+def test_a_finished_experiment_reruns_without_training_and_ships(tiny, tmp_path):
+    from learning.agent import load_critic_cost
+    from learning.experiment import ExperimentConfig, run, ship
+
+    out, results, _ = tiny
+    lines = []
+    again = run(ExperimentConfig(out=out, scenarios=4, steps=256, seed=3), log=lines.append)
+    assert sum("done before, kept" in line for line in lines) == 3
+    def verdicts(r):  # everything but the wall times
+        return {p: [(e["scenario"], e["termination"], e["robustness"]) for e in eps]
+                for p, eps in r["evaluation"]["episodes"].items()}
+
+    assert verdicts(again) == verdicts(results)  # the seed fixes everything
+    files = ship(out, tmp_path / "critics")
+    assert sum(f.stat().st_size for f in files) < 800_000
+    meta = json.loads((tmp_path / "critics" / "experiment.json").read_text())
+    assert meta["held_out_indices"] == results["scenarios"]["held_out_indices"]
+    cost = load_critic_cost(tmp_path / "critics" / "R_I6")
+    assert cost.name == "value_R_I6"
+
+
+# --------------------------------------------------------------------------- statistics by hand
+
+
+def test_bootstrap_intervals_of_hand_examples():
+    rng = np.random.default_rng(0)
+    assert bootstrap([1.0, 1.0, 1.0, 1.0], rng) == (1.0, 1.0)
+    # Two values: a resample's mean is 0, 1/2 or 1 with probabilities 1/4, 1/2, 1/4.
+    assert bootstrap([0.0, 1.0], rng, resamples=20000) == (0.0, 1.0)
+    # 3 ones in 10: resample means are Binomial(10, 0.3) / 10, whose 2.5 % and 97.5 % quantiles are
+    # 0 (P[X = 0] = 0.028) and 6 (P[X <= 5] = 0.953, P[X <= 6] = 0.989).
+    assert bootstrap([1.0] * 3 + [0.0] * 7, rng, resamples=20000) == (0.0, 0.6)
+    lo, hi = bootstrap([], rng)
+    assert np.isnan(lo) and np.isnan(hi)
+
+
+def _episode(index, g1, i6, i2):
+    return Episode(index, "x", "goal", False, True, 10.0, {"R_G1": g1, "R_I6": i6, "R_I2": i2},
+                   {"R_G1": None, "R_I6": None, "R_I2": None}, {"R_G1": 0.0, "R_I6": 0.0, "R_I2": 0.0}, None,
+                   "no_sign", 0.0)
+
+
+def test_rulebook_comparison_counts():
+    learned = [_episode(0, 0.1, -0.2, 0.1),  # better: R_G1 outranks R_I6
+               _episode(1, 0.3, 0.2, 0.1),  # equal: nothing broken by either
+               _episode(2, 0.1, -0.1, 0.1),  # worse: R_I6 broken by more
+               _episode(3, 0.1, 0.1, -0.1)]  # better: R_I6 outranks R_I2
+    base = [_episode(0, -0.01, 0.1, 0.1), _episode(1, 0.1, 0.1, 0.05), _episode(2, 0.1, -0.05, 0.1),
+            _episode(3, 0.1, -0.01, 0.2)]
+    c = rulebook_comparison(learned, base)
+    assert (c["better"], c["equal"], c["worse"]) == (2, 1, 1)
+    assert c["per_episode"] == {0: -1, 1: 0, 2: 1, 3: -1}
+    with pytest.raises(ValueError):
+        rulebook_comparison(learned, base[::-1])
+
+
+def test_back_in_rightmost_lane_on_a_hand_built_episode():
+    road = Road((0.0, 3.75, 7.5), 0.0, 420.0)
+    x = np.arange(0.0, 300.0)  # [m] one sample per metre
+    left, right = 5.625, 1.875  # [m] lane centres
+    # Left lane until 100 m, then straight across to the right lane by 140 m. The box (1.61 m wide,
+    # heading 0) reaches into lane 0 once y - 0.805 <= 3.75, i.e. 11.41 m into the move: at x = 112.
+    y = np.interp(x, [0, 100, 140, 300], [left, left, right, right])
+    heading = np.zeros_like(x)
+    assert back_in_rightmost_lane(x, y, heading, road, 200.0, 4.508, 1.61) == (88.0, "returned")
+    # Out again for a while and back: only the last return counts.
+    y2 = np.where((x >= 150) & (x < 170), left, y)
+    assert back_in_rightmost_lane(x, y2, heading, road, 200.0, 4.508, 1.61) == (30.0, "returned")
+    assert back_in_rightmost_lane(x, np.full_like(x, right), heading, road, 200.0, 4.508, 1.61) == (200.0, "stayed")
+    assert back_in_rightmost_lane(x, np.full_like(x, left), heading, road, 200.0, 4.508, 1.61) == (None, "not_back")
+    assert back_in_rightmost_lane(x, y, heading, road, 350.0, 4.508, 1.61) == (None, "no_sign")
+
+
+# --------------------------------------------------------------------------- the scenario set
+
+
+def test_windows_are_seeded_and_split_per_kind():
+    windows = plan_windows(100, seed=0)
+    assert windows == plan_windows(100, seed=0)
+    assert windows != plan_windows(100, seed=1)
+    kinds = Counter(w.kind for w in windows)
+    assert kinds == {"free": 40, "slow_trucks": 30, "hard_braking": 15, "slow_left": 15}
+    held = Counter(w.kind for w in windows if w.held_out)
+    assert held == {"free": 8, "slow_trucks": 6, "hard_braking": 3, "slow_left": 3}
+
+
+def test_a_window_is_built_from_its_seed_alone_with_the_sign_ahead():
+    w = plan_windows(10, seed=5)[3]
+    a, b = build_generated(w), build_generated(w)
+    assert (a.ego, a.goal_x, a.sign_x, a.t0) == (b.ego, b.goal_x, b.sign_x, b.t0)
+    assert a.scenario.traffic.dt == pytest.approx(0.1)
+    assert 100.0 <= a.sign_x <= 350.0 and a.sign_x >= a.ego.x + 50.0 + LEAD
+    assert [s.x for s in a.scenario.road.signs] == [a.sign_x]
+
+
+def test_windows_of_recordings_hold_out_the_last_fifth_of_their_time():
+    from learning.scenario_set import from_recordings
+    from stlkit.generator import GeneratorConfig, generate_recording
+
+    recordings = generate_recording(GeneratorConfig(duration=240.0, lanes=2, seed=4))
+    sset = from_recordings(recordings, count=6, seed=0)
+    assert [w.kind for w in sset.windows] == ["highd"] * 6
+    T = round(recordings[0].traffic.num_samples * recordings[0].traffic.dt / 0.1)  # samples at 0.1 s
+    for w, s in zip(sset.windows, sset.scenarios):
+        window = s.scenario.traffic.num_samples
+        if w.held_out:
+            assert s.t0 >= 0.8 * T - 1
+        else:
+            assert s.t0 + window <= 0.8 * T + 1
