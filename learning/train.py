@@ -43,6 +43,7 @@ from planner.lattice import PlannerConfig
 from planner.plan import baseline
 from planner.sim import EnvConfig, ReplayEnv
 from stlkit.errors import DataError, UsageError
+from stlkit.program import load_rules
 
 
 @dataclass
@@ -59,6 +60,8 @@ class Args:
     """continue the run in the run folder from its last checkpoint"""
     scenarios: Path | None = None
     """a folder of highD recordings to drive in; default: generated traffic"""
+    rules: Path | None = None
+    """a rule file (or folder) that holds the rule; default: the built-in rules"""
     threads: int = 1
     """torch threads"""
     rollout: int = 256
@@ -91,6 +94,7 @@ class Args:
     def __post_init__(self) -> None:
         self.out = Path(self.out)
         self.scenarios = None if self.scenarios is None else Path(self.scenarios)
+        self.rules = None if self.rules is None else Path(self.rules)
         positive = {"steps": self.steps, "threads": self.threads, "rollout": self.rollout, "epochs": self.epochs,
                     "batch_size": self.batch_size, "checkpoint_every": self.checkpoint_every}
         for name, value in positive.items():
@@ -108,9 +112,8 @@ class Args:
                 raise UsageError(f"--{name.replace('_', '-')} must be {what}, got {getattr(self, name)!r}")
         if self.scenarios is not None and not self.scenarios.is_dir():
             raise UsageError(f"--scenarios {self.scenarios}: not a folder of recordings")
-        from stlkit.program import load_rules
 
-        rules = sorted(load_rules().rules)
+        rules = sorted(load_rules(self.rules).rules)
         if self.rule not in rules:
             raise UsageError(f"--rule {self.rule!r} is not a rule; the rules are {', '.join(rules)}")
 
@@ -288,7 +291,8 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     planner = baseline(PlannerConfig(level=args.level), critics=[(value, args.value_weight)])
     traffic = scenarios if scenarios is not None else (
         read_traffic(args.scenarios) if args.scenarios is not None else training_traffic(args.seed))
-    env = ReplayEnv(traffic, planner, EnvConfig(time_limit=args.time_limit, rules=(args.rule,)))
+    env = ReplayEnv(traffic, planner, EnvConfig(time_limit=args.time_limit, rules=(args.rule,)),
+                    rules=load_rules(args.rules) if args.rules is not None else None)
 
     def reset() -> Graph:
         """A new episode (scenario, start, goal and sign drawn from its seed); the graph of its start."""
@@ -307,7 +311,8 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=args.steps, initial=min(step, args.steps), unit="step", dynamic_ncols=True)
+        bar = tqdm(total=args.steps, initial=min(step, args.steps), unit="step", dynamic_ncols=True,
+                   disable=None)  # None: off when stderr is not a terminal
     state: Graph | None = None  # the current state; None: start a new episode
     pending: deque = deque()  # steps of the last planning cycle not yet taken into a rollout
     episode_return = 0.0

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 from stlkit import syntax as s
 from stlkit.compile import Evaluator, compile_formula
@@ -175,21 +175,24 @@ def builtin_rules_dir() -> Path:
     return Path(str(files("stlkit.rules")))
 
 
-def load_rules(path: str | Path | None = None, registry: Registry | None = None) -> RuleSet:
-    """Read and check a rule file or a folder of them; the built-in interstate rules by default.
+def load_rules(path: str | Path | Sequence[str | Path] | None = None, registry: Registry | None = None) -> RuleSet:
+    """Read and check a rule file, a folder of them, or several of either; the built-in interstate
+    rules by default (`builtin_rules_dir()` names them, to combine them with rules of your own).
 
     With no registry given, the traffic predicates are used.
     """
-    path = Path(path) if path is not None else builtin_rules_dir()
+    paths = [builtin_rules_dir()] if path is None else (
+        [Path(path)] if isinstance(path, (str, Path)) else [Path(p) for p in path])
     rs = RuleSet()
-    if path.is_dir():
-        files = sorted(path.glob("*.stl"))
-        if not files:
-            raise StlNameError("the folder holds no .stl rule files", file=str(path))
-        for f in files:
-            _load_file(f, rs, ())
-    else:
-        _load_file(path, rs, ())
+    for path in paths:
+        if path.is_dir():
+            files = sorted(path.glob("*.stl"))
+            if not files:
+                raise StlNameError("the folder holds no .stl rule files", file=str(path))
+            for f in files:
+                _load_file(f, rs, ())
+        else:
+            _load_file(path, rs, ())
     _check_rulebooks(rs)
     if registry is None:
         registry = default_registry()

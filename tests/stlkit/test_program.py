@@ -152,3 +152,14 @@ def test_params_override_predicate_defaults():
     base = compile_formula("faster_than(ego, 2)", 1.0, registry=reg)(Trace(ego))
     more = compile_formula("faster_than(ego, 2)", 1.0, registry=reg, params={"margin": 3.0})(Trace(ego))
     np.testing.assert_allclose([base[0], more[0]], [7.0, 5.0])
+
+
+def test_several_paths_combine_into_one_rule_set(tmp_path):
+    from stlkit.program import builtin_rules_dir
+
+    mine = write(tmp_path, "mine.stl", 'rule R_SL "Slow" (law): G(speed < 30)\n')
+    rs = load_rules([builtin_rules_dir(), mine])
+    assert {"R_G1", "R_I2", "R_I6", "R_SL"} <= set(rs.rules)
+    clash = write(tmp_path, "clash.stl", 'rule R_G1 "Again" (law): G(speed < 30)\n')
+    with pytest.raises(StlNameError, match="'R_G1' is declared twice"):
+        load_rules([builtin_rules_dir(), clash])
