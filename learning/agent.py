@@ -17,12 +17,11 @@ from typing import Sequence
 
 import numpy as np
 
-from learning.checkpoint import load_checkpoint, restore
+from learning.checkpoint import load_checkpoint, load_critic
 from learning.critic import Critic, evaluate
 from learning.graph import StateBatch
 from planner.lattice import Candidates
 from planner.plan import Situation
-from stlkit.errors import DataError
 
 POINTS = (5, 10, 15, 20)  # samples along a candidate (0.5, 1, 1.5 and 2 s at dt = 0.1 s)
 REDUCTIONS = ("mean", "min", "last")
@@ -82,12 +81,7 @@ def load_critic_cost(run_dir_or_checkpoint: str | os.PathLike, weight_name: str 
     if path.is_dir():
         path = path / "critic.pt"
     ck = load_checkpoint(path)
-    try:
-        critic = Critic(**ck["critic"])
-    except TypeError as exc:
-        raise DataError(f"checkpoint holds an unknown critic configuration ({exc})", file=str(path)) from None
-    restore(ck, critic)
     config = ck["config"]
     name = weight_name or f"value_{config.get('rule', 'critic')}"
-    return CriticCost(critic.eval(), points=config.get("points", POINTS), reduce=config.get("reduce", "mean"),
+    return CriticCost(load_critic(path, ck=ck), points=config.get("points", POINTS), reduce=config.get("reduce", "mean"),
                       name=name)

@@ -158,9 +158,10 @@ def restore(ck: dict[str, Any] | str | os.PathLike, critic: Critic,
     return ck
 
 
-def load_critic(path: str | os.PathLike, device: torch.device | str = "cpu") -> Critic:
-    """A critic rebuilt from a checkpoint, ready to evaluate: what a planner loads."""
-    ck = load_checkpoint(path)
+def load_critic(path: str | os.PathLike, device: torch.device | str = "cpu", ck: dict | None = None) -> Critic:
+    """A critic rebuilt from a checkpoint (or from `ck`, that checkpoint already loaded), ready to
+    evaluate: what a planner loads."""
+    ck = load_checkpoint(path) if ck is None else ck
     try:
         critic = Critic(**ck["critic"])
     except TypeError as exc:
