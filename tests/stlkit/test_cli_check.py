@@ -103,3 +103,16 @@ def test_malformed_file_is_one_line_and_exit_2(capsys, recording, tmp_path):
 def test_missing_file(capsys, tmp_path):
     code, _, err = run(capsys, "check", tmp_path / "nope_tracks.csv")
     assert code == 2 and "file not found" in err
+
+
+def test_jobs_split_one_recording_by_ego_with_the_same_result(capsys, recording):
+    code1, one, _ = run(capsys, "check", recording, "--format", "json", "--explain")
+    code2, two, _ = run(capsys, "check", recording, "--format", "json", "--explain", "--jobs", "2")
+    assert code1 == code2 == 1
+    assert json.loads(one) == json.loads(two)
+
+
+def test_a_folder_is_checked_as_a_whole(capsys, recording, tmp_path):
+    code, out, _ = run(capsys, "check", tmp_path, "--format", "json", "--rule", "R_G1", "--jobs", "2")
+    doc = json.loads(out)
+    assert code == 1 and len(doc["results"]) == 3 and doc["source"].endswith("scene.csv")
