@@ -124,7 +124,7 @@ def compile_formula(formula: s.Formula | str, dt: float, *, registry: Registry |
     return Evaluator(formula, float(dt), all_params, fn)
 
 
-def _free(f, names: Names, seen: dict) -> frozenset[str]:
+def _free(f, seen: dict) -> frozenset[str]:
     """Variables a formula mentions without binding them (calls to defs count their arguments)."""
     key = id(f)
     if key in seen:
@@ -133,11 +133,11 @@ def _free(f, names: Names, seen: dict) -> frozenset[str]:
         case s.Call(_, args):
             out = frozenset(a.name for a in args if isinstance(a, s.Var))
         case s.Forall(var, body) | s.Exists(var, body):
-            out = _free(body, names, seen) - {var}
+            out = _free(body, seen) - {var}
         case s.Const() | s.Compare():
             out = frozenset()
         case _:
-            out = frozenset().union(*(_free(getattr(f, k), names, seen) for k in ("child", "left", "right", "body")
+            out = frozenset().union(*(_free(getattr(f, k), seen) for k in ("child", "left", "right", "body")
                                       if hasattr(f, k)))
     seen[key] = (f, out)  # keep f alive so its id stays unique
     return out
@@ -149,7 +149,7 @@ def _free(f, names: Names, seen: dict) -> frozenset[str]:
 def _compile(f: s.Formula, env: Env) -> Fn:
     if isinstance(f, (s.Const, s.Compare)):
         return _compile_node(f, env)
-    free = _free(f, env.names, env.memo.setdefault("free", {}))
+    free = _free(f, env.memo.setdefault("free", {}))
     key = (f, tuple(sorted((v, env.vars.get(v, "param")) for v in free)), env.depth)
     entry = env.memo.get(key)
     if entry is None:
