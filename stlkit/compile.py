@@ -22,7 +22,8 @@ import numpy as np
 from stlkit import syntax as s
 from stlkit import windows as w
 from stlkit.errors import StlError, StlTypeError, TraceError
-from stlkit.registry import NUMBER, Context, Registry, Trace
+from stlkit.functions import FUNCTIONS
+from stlkit.registry import NUMBER, Context, Registry, Trace, shapes
 from stlkit.semantics import EGO, Names, bound_value, check_formula
 
 Fn = Callable[[Context], np.ndarray]
@@ -93,11 +94,11 @@ class Evaluator:
 
 
 def _batch_shape(trace: Trace) -> tuple[int, ...]:
-    shapes = [v.shape[:-1] for v in trace.signals.values()] + [v.shape[:-2] for v in trace.others.values()]
+    batch = [a[:-1] for a in shapes(trace.signals)] + [a[:-2] for a in shapes(trace.others)]
     try:
-        return np.broadcast_shapes(*shapes) if shapes else ()
+        return np.broadcast_shapes(*batch) if batch else ()
     except ValueError:
-        raise TraceError(f"signals have batch shapes that do not broadcast: {sorted(set(shapes))}") from None
+        raise TraceError(f"signals have batch shapes that do not broadcast: {sorted(set(batch))}") from None
 
 
 def compile_formula(formula: s.Formula | str, dt: float, *, registry: Registry | None = None,
@@ -134,13 +135,29 @@ def _free(f, seen: dict) -> frozenset[str]:
             out = frozenset(a.name for a in args if isinstance(a, s.Var))
         case s.Forall(var, body) | s.Exists(var, body):
             out = _free(body, seen) - {var}
-        case s.Const() | s.Compare():
+        case s.Compare(left, _, right):
+            out = _vehicles(left) | _vehicles(right)
+        case s.Const():
             out = frozenset()
         case _:
             out = frozenset().union(*(_free(getattr(f, k), seen) for k in ("child", "left", "right", "body")
                                       if hasattr(f, k)))
     seen[key] = (f, out)  # keep f alive so its id stays unique
     return out
+
+
+def _vehicles(e: s.Expr) -> frozenset[str]:
+    """The vehicle variables an expression reads signals of (`x` in `x.vx`; `ego` too)."""
+    match e:
+        case s.Signal(_, vehicle):
+            return frozenset((vehicle,)) if vehicle else frozenset()
+        case s.Neg(child):
+            return _vehicles(child)
+        case s.BinOp(_, left, right):
+            return _vehicles(left) | _vehicles(right)
+        case s.Func(_, args):
+            return frozenset().union(*(_vehicles(a) for a in args))
+    return frozenset()
 
 
 # --------------------------------------------------------------------------- nodes
@@ -201,13 +218,14 @@ def _with_time(a, ctx: Context, env: Env) -> np.ndarray:
 
 def _expr(e: s.Expr, env: Env) -> Fn:
     match e:
-        case s.Num(value):
+        case s.Num():
+            value = e.si
             return lambda ctx: value
-        case s.Signal(name):
-            if name in env.names.params:
+        case s.Signal(name, vehicle):
+            if vehicle is None and name in env.names.params:
                 value = float(env.names.params[name])
                 return lambda ctx: value
-            return lambda ctx: ctx.trace.signal(name, env.depth)
+            return _signal(name, env.vars[vehicle] if vehicle else None, env)
         case s.Neg(child):
             c = _expr(child, env)
             return lambda ctx: -c(ctx)
@@ -221,7 +239,33 @@ def _expr(e: s.Expr, env: Env) -> Fn:
                         return fn(a(ctx), b(ctx))
                 return divide
             return lambda ctx: fn(a(ctx), b(ctx))
+        case s.Func(name, args):
+            apply = FUNCTIONS[name].apply
+            parts = [_expr(a, env) for a in args]
+            return lambda ctx: apply(*(p(ctx) for p in parts))
     raise TypeError(f"not an expression: {e!r}")
+
+
+def _signal(name: str, var: int | None, env: Env) -> Fn:
+    """Signal `name` of the ego (var None) or of the vehicle on axis `var`, with the current axes.
+
+    A derived signal (the registry's `fn`) is computed from the vehicle's view once per evaluation.
+    """
+    depth = env.depth
+    spec = env.names.registry.signals.get(name)
+    if spec is None or spec.fn is None:
+        if var is None:
+            return lambda ctx: ctx.trace.signal(name, depth)
+        return lambda ctx: ctx.trace.view(var, depth)[name]
+    fn, key = spec.fn, ("signal", name, var, depth)
+
+    def derived(ctx):
+        hit = ctx.cache.get(key)
+        if hit is None:
+            hit = ctx.cache[key] = fn(ctx, ctx.trace.view(var, depth))
+        return hit
+
+    return derived
 
 
 def _binary(f: s.Formula, a: Fn, b: Fn) -> Fn:
@@ -328,7 +372,7 @@ def _call(f: s.Call, env: Env) -> Fn:
     args: list = []
     for kind, a in zip(spec.kinds, f.args):
         if kind == NUMBER:
-            args.append(float(a.value) if isinstance(a, s.Num) else float(names.params[a.name]))
+            args.append(a.si if isinstance(a, s.Num) else float(names.params[a.name]))
         else:
             args.append(env.vars[a.name])
     depth = env.depth

@@ -23,6 +23,9 @@ class StlError(ValueError):
         self.text = text
         super().__init__(self._render())
 
+    def __str__(self) -> str:
+        return self._render()
+
     def _render(self) -> str:
         where = [str(self.file) if self.file else ("<text>" if self.line else None)]
         if self.line is not None:
@@ -74,3 +77,20 @@ class DataError(TraceError):
 
 class UsageError(StlError):
     """A command-line argument is wrong."""
+
+
+class StlErrors(StlError):
+    """Several errors of one input, reported together in source order (each keeps its own class)."""
+
+    def __init__(self, errors: list[StlError]) -> None:
+        self.errors = list(errors)
+        first = self.errors[0]
+        super().__init__(first.message, file=first.file, line=first.line, column=first.column, text=first.text)
+
+    def _render(self) -> str:
+        if not getattr(self, "errors", None):
+            return super()._render()
+        return "\n\n".join(str(e) for e in self.errors) + f"\n\n{len(self.errors)} errors"
+
+    def located(self, *, file: str | None = None, text: str | None = None) -> "StlErrors":
+        return StlErrors([e.located(file=file, text=text) for e in self.errors])

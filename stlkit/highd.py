@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -196,12 +196,14 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
         vehicles = direction == d  # (N,)
         c = {k: v[np.repeat(vehicles, count)] for k, v in cols.items()}
         v = vm[vehicles]
-        traffic = _traffic(c, v, layout, d, 1.0 / meta["frameRate"])
+        tracks = {k: c[k] for k in DERIVED_TRACKS}  # (R,) each, as recorded: rules read them as signals
+        traffic = replace(_traffic(c, v, layout, d, 1.0 / meta["frameRate"]),
+                          columns={k: a.astype(float) for k, a in tracks.items()})
         sx, x_ref, sy, y_ref = layout.refs(d)
         highd = {"upper_markings": list(layout.upper), "lower_markings": list(layout.lower),
                  "x_range": list(layout.x_range), "x_ref": x_ref, "y_ref": y_ref, "directions": present,
                  "decimals": dict(decimals), "fingerprint": _fingerprint(traffic),
-                 "tracks": {k: c[k] for k in DERIVED_TRACKS}, "tracks_meta": {k: v[k].to_numpy() for k in DERIVED_META}}
+                 "tracks": tracks, "tracks_meta": {k: v[k].to_numpy() for k in DERIVED_META}}
         source = {"format": "highd", "direction": d, "recording_id": meta["id"], "tracks_path": str(paths.tracks),
                   "recording_meta": dict(meta), "highd": highd}
         scenarios.append(Scenario(layout.road(d, speed), traffic, source))

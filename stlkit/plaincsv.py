@@ -22,6 +22,8 @@ from stlkit.world import CHANNELS, SIGN_KINDS, Road, Scenario, Sign, Traffic
 
 #: The columns, in order: sample index, vehicle id, road-frame kinematics
 #: ([m], [m/s], [m/s²], [rad]), then the vehicle's size [m] and class, the same on all its rows.
+#: Any further columns are the data's own (numbers, or empty for "not recorded"); rules read them
+#: as signals of the vehicle, and writing keeps them.
 COLUMNS = {"frame": "int", "id": "int", **{c: "float" for c in CHANNELS}, "length": "float", "width": "float",
            "class": "text"}
 #: The sidecar's keys; the first three are required.
@@ -42,7 +44,7 @@ def read_plain(csv_path: str | Path) -> Scenario:
     if not path.is_file():
         raise DataError("no such file", file=str(path))
     road, dt, source = _read_sidecar(sidecar_path(path), path)
-    df = read_table(path, COLUMNS, keys=("frame", "id"))
+    df = read_table(path, COLUMNS, keys=("frame", "id"), extra=True)
     keys = ("frame", "id")
     frame, y, length, width = (df[c].to_numpy() for c in ("frame", "y", "length", "width"))
     lo, hi = road.lane_bounds[0], road.lane_bounds[-1]
@@ -71,6 +73,7 @@ def read_plain(csv_path: str | Path) -> Scenario:
     traffic = Traffic(dt=dt, ids=df["id"].to_numpy()[starts], start=df["frame"].to_numpy()[starts], offsets=offsets,
                       length=df["length"].to_numpy()[starts], width=df["width"].to_numpy()[starts],
                       vehicle_class=df["class"].to_numpy(dtype=object)[starts],
+                      columns={c: df[c].to_numpy(dtype=float) for c in df.columns if c not in COLUMNS},
                       **{c: df[c].to_numpy() for c in CHANNELS})
     return Scenario(road, traffic, {**source, "format": "plain", "csv_path": str(path)})
 
@@ -87,7 +90,7 @@ def write_plain(scenario: Scenario, csv_path: str | Path) -> None:
     order = np.lexsort((t.row_sample, t.ids[k]))
     df = pd.DataFrame({"frame": t.row_sample, "id": t.ids[k], **{c: getattr(t, c) for c in CHANNELS},
                        "length": t.length[k], "width": t.width[k],
-                       "class": np.asarray(t.vehicle_class, dtype=object)[k]}).iloc[order]
+                       "class": np.asarray(t.vehicle_class, dtype=object)[k], **t.columns}).iloc[order]
     doc = {"dt": float(t.dt), "lane_bounds": [float(b) for b in road.lane_bounds],
            "x_range": [float(road.x_min), float(road.x_max)],
            "speed_limit": None if road.speed_limit is None else float(road.speed_limit),

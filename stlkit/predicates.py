@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from stlkit.registry import VEHICLE, Registry
+from stlkit.registry import VEHICLE, Registry, SignalSpec
+from stlkit.traffic import SIGNALS
+from stlkit.units import DIMENSIONLESS
 from stlkit.world import Road
 
 # Scales [unit] of the four kinds of robustness; raw / scale is clipped to [-1, 1].
@@ -24,7 +26,7 @@ SPEED = 69.44  # [m/s] (250 km/h)
 ACCELERATION = 10.5  # [m/s²]
 ANGLE = np.pi  # [rad]
 
-REGISTRY = Registry()
+REGISTRY = Registry(closed=True)
 predicate = REGISTRY.predicate
 
 
@@ -37,23 +39,43 @@ def scaled(raw: np.ndarray, scale: float) -> np.ndarray:
 
 
 def front(v):
+    """x + hx: the largest x of v's box [m]."""
     return v.x + v.hx
 
 
 def rear(v):
+    """x - hx: the smallest x of v's box [m]."""
     return v.x - v.hx
 
 
 def left(v):
+    """y + hy: the largest y of v's box [m]."""
     return v.y + v.hy
 
 
 def right(v):
+    """y - hy: the smallest y of v's box [m]."""
     return v.y - v.hy
 
 
 def _road(ctx) -> Road:
     return ctx.world
+
+
+def lane(ctx, v):
+    """Index of the lane that holds the centre of v, 0 = rightmost; -1 right of the road, L left of it."""
+    y = v.y
+    return np.where(np.isnan(y), np.nan, _road(ctx).lane_of(y))
+
+
+# --------------------------------------------------------------------------- signals of every vehicle
+
+for _name, _unit in SIGNALS.items():
+    REGISTRY.add(SignalSpec(_name, _unit))
+for _name, _unit, _fn in (("front", "m", front), ("rear", "m", rear), ("left", "m", left), ("right", "m", right)):
+    REGISTRY.add(SignalSpec(_name, _unit, lambda ctx, v, fn=_fn: fn(v), (_fn.__doc__ or "").strip()))
+REGISTRY.add(SignalSpec("speed", "m/s", lambda ctx, v: np.hypot(v.vx, v.vy), "hypot(vx, vy)"))
+REGISTRY.add(SignalSpec("lane", DIMENSIONLESS, lane, (lane.__doc__ or "").strip()))
 
 
 def occupied_span(v, road: Road) -> tuple[np.ndarray, np.ndarray]:

@@ -1,8 +1,9 @@
 """Rule files as a whole: params, defs, rules and rule books, with includes resolved.
 
-`load_rules(path)` reads a file (or every `.stl` file of a folder), follows `include`s relative
-to the including file, and checks every declaration before anything is evaluated. The result,
-a `RuleSet`, compiles any of its rules for a given dt and predicate registry.
+`load_rules(path)` reads a file (or every `.stl` file of a folder, or several of either), follows
+`include`s relative to the including file, and checks every declaration before anything is
+evaluated, reporting every error of every file at once, in file order. The result, a `RuleSet`,
+remembers the registry it was checked against and compiles any of its rules for a given dt.
 """
 
 from __future__ import annotations
@@ -10,14 +11,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 from stlkit import syntax as s
 from stlkit.compile import Evaluator, compile_formula
 from stlkit.errors import RuleBookError, StlError, StlNameError
 from stlkit.parser import parse_declarations
 from stlkit.registry import Registry
-from stlkit.semantics import Names, check_def, check_formula, suggest
+from stlkit.semantics import Names, check_recursion, def_errors, formula_errors, raise_all, suggest
 
 
 @dataclass(frozen=True)
@@ -43,25 +44,54 @@ class RuleSet:
     rulebooks: dict[str, RuleBook] = field(default_factory=dict)
     files: list[str] = field(default_factory=list)
     origin: dict[str, str] = field(default_factory=dict)  # declaration name -> file it came from
+    groups: list[list[str]] = field(default_factory=list)  # per path loaded: its rules and rule books
+    registry: Registry = field(default_factory=Registry)  # what the rules were checked against
 
     def param_values(self, overrides: Mapping[str, float] | None = None) -> dict[str, float]:
-        values = {name: p.value for name, p in self.params.items()}
+        """Every param's value in SI units; overrides are SI values too."""
+        values = {name: p.si for name, p in self.params.items()}
         for name, value in (overrides or {}).items():
             if name not in values:
                 raise StlNameError(f"unknown param {name!r}{suggest(name, values)}")
             values[name] = float(value)
         return values
 
-    def names(self, registry: Registry, overrides: Mapping[str, float] | None = None) -> Names:
-        return Names(registry, {**registry.default_params(), **self.param_values(overrides)}, self.defs)
+    def names(self, registry: Registry, overrides: Mapping[str, float] | None = None,
+              signals: Iterable[str] | None = None) -> Names:
+        return Names(registry, {**registry.default_params(), **self.param_values(overrides)}, self.defs, signals,
+                     {name: p.unit for name, p in self.params.items()})
 
-    def check(self, registry: Registry) -> None:
-        """Check every def, rule and rule book; raises the first error, located in its file."""
-        names = self.names(registry)
+    def check(self, registry: Registry, signals: Iterable[str] | None = None) -> None:
+        """Check every def and rule against `registry` and the input's own `signals`, when known.
+
+        Raises every error of every file together, in file order, each located in its file.
+        """
+        names = self.names(registry, signals=signals)
+        errors = []
         for d in self.defs.values():
-            self._located(lambda: check_def(d, names), d.name)
+            errors += self._locate(def_errors(d, names), d.name)
         for r in self.rules.values():
-            self._located(lambda: check_formula(r.body, names), r.name)
+            errors += self._locate(formula_errors(r.body, names), r.name)
+        order = {f: i for i, f in enumerate(self.files)}
+        errors.sort(key=lambda e: (order.get(e.file, len(order)), e.line or 0, e.column or 0))
+        raise_all(errors)
+        self._located(lambda: check_recursion(names), next(iter(self.defs), ""))
+        self.registry = registry
+
+    def _locate(self, errors: list[StlError], name: str) -> list[StlError]:
+        file = self.origin.get(name)
+        text = _read(file) if file else None
+        return [e.located(file=file, text=text) for e in errors]
+
+    def default_rules(self) -> list[str]:
+        """The rules checked when none is named: for each path loaded, the rules of its first rule
+        book when it declares one, else all of its rules."""
+        out: list[str] = []
+        for group in self.groups:
+            books = [n for n in group if n in self.rulebooks]
+            mine = list(self.rulebooks[books[0]].rules) if books else [n for n in group if n in self.rules]
+            out += [r for r in mine if r not in out]
+        return out
 
     def _located(self, run, name: str) -> None:
         try:
@@ -70,9 +100,11 @@ class RuleSet:
             file = self.origin.get(name)
             raise err.located(file=file, text=_read(file) if file else None) from None
 
-    def compile(self, rule: str, dt: float, registry: Registry,
+    def compile(self, rule: str, dt: float, registry: Registry | None = None,
                 overrides: Mapping[str, float] | None = None, part: s.Formula | None = None) -> Evaluator:
-        """The evaluator of a rule's formula (or of `part` of it) for traces sampled every dt seconds."""
+        """The evaluator of a rule's formula (or of `part` of it) for traces sampled every dt seconds,
+        with the registry the rules were checked against unless told otherwise."""
+        registry = registry or self.registry
         if rule not in self.rules:
             raise StlNameError(f"unknown rule {rule!r} (the rules are {', '.join(self.rules) or 'none'})"
                                f"{suggest(rule, self.rules)}")
@@ -80,7 +112,7 @@ class RuleSet:
         body = self.rules[rule].body if part is None else part
         result: list[Evaluator] = []
         self._located(lambda: result.append(compile_formula(body, dt, registry=registry, params=names.params,
-                                                            defs=self.defs)), rule)
+                                                            defs=self.defs, check=False)), rule)
         return result[0]
 
     def rulebook(self, name: str | None = None) -> RuleBook:
@@ -175,16 +207,19 @@ def builtin_rules_dir() -> Path:
     return Path(str(files("stlkit.rules")))
 
 
-def load_rules(path: str | Path | Sequence[str | Path] | None = None, registry: Registry | None = None) -> RuleSet:
+def load_rules(path: str | Path | Sequence[str | Path] | None = None, registry: Registry | None = None,
+               signals: Iterable[str] | None = None) -> RuleSet:
     """Read and check a rule file, a folder of them, or several of either; the built-in interstate
     rules by default (`builtin_rules_dir()` names them, to combine them with rules of your own).
 
-    With no registry given, the traffic predicates are used.
+    With no registry given, the traffic predicates and signals are used. `signals` names the
+    input's own columns, which rules may read as signals too (`stlkit.io.input_signals(path)`).
     """
     paths = [builtin_rules_dir()] if path is None else (
         [Path(path)] if isinstance(path, (str, Path)) else [Path(p) for p in path])
     rs = RuleSet()
     for path in paths:
+        before = set(rs.origin)
         if path.is_dir():
             files = sorted(path.glob("*.stl"))
             if not files:
@@ -193,10 +228,11 @@ def load_rules(path: str | Path | Sequence[str | Path] | None = None, registry: 
                 _load_file(f, rs, ())
         else:
             _load_file(path, rs, ())
+        rs.groups.append([n for n in rs.origin if n not in before])
     _check_rulebooks(rs)
     if registry is None:
         registry = default_registry()
-    rs.check(registry)
+    rs.check(registry, signals)
     return rs
 
 

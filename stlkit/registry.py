@@ -1,4 +1,4 @@
-"""Predicates and the traces they read: the extension point where a world plugs into the language.
+"""Predicates, signals and the traces they read: the extension point where a world plugs into the language.
 
 A trace is the ego's signals, shape (*batch, T), plus optionally the other vehicles' signals,
 shape (*batch, N, T), NaN where a vehicle is absent. Inside k nested quantifiers, every array
@@ -8,18 +8,27 @@ does not mention, so predicates are plain broadcasting numpy expressions over `V
 A predicate declares its name, its argument kinds ("vehicle" or "number"), the `param`s it reads
 with their defaults, and a vectorised function `fn(ctx, *args)`; vehicle arguments arrive as
 `View`s, number arguments as floats, and `ctx` gives the trace and the params.
+
+A signal is a quantity every vehicle has, written `v.name` (or `name` for the ego). Its spec gives
+its unit, so that the checks can refuse `x.x > 2 s`; a derived signal also has a function
+`fn(ctx, v)` that computes it from the vehicle's view (the traffic world derives `speed` from
+`vx` and `vy`); the others are read from the trace.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
-from stlkit.errors import TraceError
+from stlkit.errors import StlError, TraceError
 
 VEHICLE, NUMBER = "vehicle", "number"
+
+
+class RegistryError(StlError):
+    """A predicate or signal is registered twice, or with a unit the language does not know."""
 
 
 @dataclass(frozen=True)
@@ -30,23 +39,56 @@ class PredicateSpec:
     doc: str = ""
     params: Mapping[str, float] = field(default_factory=dict)  # params it reads, with defaults
 
-    @property
-    def arity(self) -> int:
-        return len(self.kinds)
+
+@dataclass(frozen=True)
+class SignalSpec:
+    name: str
+    unit: str | None  # a unit of stlkit.units.UNITS; None when it has none (an input column)
+    fn: Callable[..., np.ndarray] | None = None  # derived: fn(ctx, view); None: read from the trace
+    doc: str = ""
 
 
 @dataclass
 class Registry:
-    """The names a formula may use: predicates, and (optionally) a closed set of signal names."""
+    """The names a formula may use: predicates and signals.
+
+    A `closed` registry knows every signal a trace will offer (plus the input's own columns, which
+    the checks are told about); an open one lets any bare name through to the trace.
+    """
 
     predicates: dict[str, PredicateSpec] = field(default_factory=dict)
-    signals: frozenset[str] | None = None  # None: any name, checked against the trace at evaluation
+    signals: dict[str, SignalSpec] = field(default_factory=dict)
+    closed: bool = False
 
-    def add(self, spec: PredicateSpec) -> PredicateSpec:
-        if spec.name in self.predicates:
-            raise ValueError(f"predicate {spec.name!r} is registered twice")
-        self.predicates[spec.name] = spec
+    def add(self, spec: PredicateSpec | SignalSpec) -> PredicateSpec | SignalSpec:
+        """Register a predicate or a signal; a name may be registered once, as one or the other."""
+        if spec.name in self.predicates or spec.name in self.signals:
+            kind = "predicate" if spec.name in self.predicates else "signal"
+            raise RegistryError(f"{spec.name!r} is registered twice (already a {kind})")
+        table = self.predicates if isinstance(spec, PredicateSpec) else self.signals
+        table[spec.name] = spec
         return spec
+
+    def signal(self, unit: str | None = None, *, name: str | None = None):
+        """Decorator: register `fn(ctx, v)` as a derived signal `v.NAME` in `unit` (see stlkit.units)."""
+        from stlkit.units import DIMENSIONLESS, UNITS
+
+        if unit is not None and unit not in UNITS and unit != DIMENSIONLESS:
+            raise RegistryError(f"unknown unit {unit!r}; the units are {', '.join(UNITS)} and "
+                                f"{DIMENSIONLESS!r} for a pure number")
+
+        def register(fn: Callable[..., np.ndarray]) -> Callable[..., np.ndarray]:
+            self.add(SignalSpec(name or fn.__name__, unit, fn, (fn.__doc__ or "").strip()))
+            return fn
+
+        return register
+
+    def merged(self, other: Registry) -> Registry:
+        """A new registry with the names of both; a name in both is an error."""
+        out = Registry(dict(self.predicates), dict(self.signals), self.closed or other.closed)
+        for spec in list(other.predicates.values()) + list(other.signals.values()):
+            out.add(spec)
+        return out
 
     def predicate(self, *kinds: str, name: str | None = None, params: Mapping[str, float] | None = None):
         """Decorator: register `fn(ctx, *args)` as a predicate with the given argument kinds."""
@@ -65,6 +107,42 @@ class Registry:
         return out
 
 
+class LazySignals(Mapping):
+    """Signals of one shape, each computed on first use and kept.
+
+    A recording offers every column of its input as a signal, but a rule reads only a few: cutting
+    all of them out for every ego would cost more than the rule.
+    """
+
+    def __init__(self, makers: Mapping[str, Callable[[], np.ndarray]], shape: tuple[int, ...]) -> None:
+        self.makers, self.shape, self._done = dict(makers), tuple(shape), {}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        hit = self._done.get(name)
+        if hit is None:
+            hit = self._done[name] = np.asarray(self.makers[name](), dtype=float)
+        return hit
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.makers)
+
+    def __len__(self) -> int:
+        return len(self.makers)
+
+
+def _arrays(signals: Mapping[str, np.ndarray] | None) -> Mapping[str, np.ndarray]:
+    if isinstance(signals, LazySignals):
+        return signals
+    return {k: np.asarray(v, dtype=float) for k, v in (signals or {}).items()}
+
+
+def shapes(signals: Mapping[str, np.ndarray]) -> set[tuple[int, ...]]:
+    """The shapes of a mapping of signals, without computing lazy ones."""
+    if isinstance(signals, LazySignals):
+        return {signals.shape} if len(signals) else set()
+    return {v.shape for v in signals.values()}
+
+
 class Trace:
     """Signals of the ego (*batch, T) and, optionally, of the other vehicles (*batch, N, T).
 
@@ -73,21 +151,22 @@ class Trace:
 
     def __init__(self, signals: Mapping[str, np.ndarray], others: Mapping[str, np.ndarray] | None = None,
                  present: np.ndarray | None = None, context: Any = None) -> None:
-        self.signals = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
-        self.others = {k: np.asarray(v, dtype=float) for k, v in (others or {}).items()}
+        self.signals = _arrays(signals)
+        self.others = _arrays(others)
         self.context = context
         if present is None and self.others:
             first = next(iter(self.others.values()))
             present = ~np.isnan(first)
         self.present = None if present is None else np.asarray(present, dtype=bool)
-        shapes = {v.shape[-1] for v in self.signals.values()} | {v.shape[-1] for v in self.others.values()}
-        if len(shapes) > 1:
-            raise TraceError(f"signals disagree in length: {sorted(shapes)} samples")
+        lengths = {s[-1] for s in shapes(self.signals) | shapes(self.others)}
+        if len(lengths) > 1:
+            raise TraceError(f"signals disagree in length: {sorted(lengths)} samples")
 
     @property
     def length(self) -> int:
-        for v in list(self.signals.values()) + list(self.others.values()):
-            return v.shape[-1]
+        for group in (self.signals, self.others):
+            for s in shapes(group):
+                return s[-1]
         raise TraceError("the trace holds no signals")
 
     def signal(self, name: str, depth: int) -> np.ndarray:
@@ -128,10 +207,6 @@ class View:
 
     __getattr__ = __getitem__
 
-    @property
-    def is_ego(self) -> bool:
-        return self.var is None
-
 
 def lift(a: np.ndarray, depth: int) -> np.ndarray:
     """(*batch, T) -> (*batch, 1 * depth, T)."""
@@ -156,7 +231,3 @@ class Context:
     def world(self) -> Any:
         return self.trace.context
 
-
-#: The registry of the core language: plain signal atoms, no predicates.
-def core_registry() -> Registry:
-    return Registry()

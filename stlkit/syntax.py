@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Union
 
+from stlkit.units import to_si
+
 
 @dataclass(frozen=True, slots=True)
 class Span:
@@ -28,22 +30,42 @@ def _span() -> Span | None:
     return field(default=None, compare=False, repr=False)
 
 
-Bound = Union[float, str]  # seconds, math.inf, or the name of a param
+Bound = Union[float, str]  # seconds (converted from the unit written), math.inf, or the name of a param
 
 # ---------------------------------------------------------------- arithmetic expressions
 
 
 @dataclass(frozen=True, slots=True)
 class Num:
+    """A number as written, with its unit (`120 km/h`); `si` is its value in SI units."""
+
     value: float
+    unit: str | None = None  # one of stlkit.units.UNITS, or None for a plain number
     span: Span | None = _span()
+
+    @property
+    def si(self) -> float:
+        return to_si(self.value, self.unit)
 
 
 @dataclass(frozen=True, slots=True)
 class Signal:
-    """A named signal of the trace, or a `param` (resolved at check time)."""
+    """`name` (a signal of the ego, or a `param`, resolved at check time) or `vehicle.name`.
+
+    `vehicle` is `ego` or a quantified variable (or a def parameter); None means the bare name.
+    """
 
     name: str
+    vehicle: str | None = None
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Func:
+    """A function of the arithmetic: abs, min, max, sqrt, clip."""
+
+    name: str
+    args: tuple[Expr, ...]
     span: Span | None = _span()
 
 
@@ -61,7 +83,7 @@ class BinOp:
     span: Span | None = _span()
 
 
-Expr = Union[Num, Signal, Neg, BinOp]
+Expr = Union[Num, Signal, Neg, BinOp, Func]
 
 # ---------------------------------------------------------------- formulas
 
@@ -230,9 +252,13 @@ BINARY = (And, Or, Implies, Iff)
 @dataclass(frozen=True, slots=True)
 class Param:
     name: str
-    value: float
-    unit: str | None = None  # "s" or None
+    value: float  # as written, in `unit`
+    unit: str | None = None  # one of stlkit.units.UNITS, or None
     span: Span | None = _span()
+
+    @property
+    def si(self) -> float:
+        return to_si(self.value, self.unit)
 
 
 @dataclass(frozen=True, slots=True)
@@ -299,10 +325,12 @@ def _interval(lo: Bound, hi: Bound) -> str:
 
 def unparse_expr(e: Expr, level: int = 0) -> str:
     match e:
-        case Num(value):
-            return number(value)
-        case Signal(name):
-            return name
+        case Num(value, unit):
+            return number(value) + (f" {unit}" if unit else "")
+        case Signal(name, vehicle):
+            return f"{vehicle}.{name}" if vehicle else name
+        case Func(name, args):
+            return f"{name}({', '.join(unparse_expr(a) for a in args)})"
         case Neg(child):
             inner = unparse_expr(child, 3)
             # `-3` would read back as the literal -3, and `--` is fine, so parenthesise numbers only.
@@ -332,7 +360,7 @@ def _unparse(f: Formula) -> str:
         case Compare(left, op, right):
             return f"{unparse_expr(left)} {op} {unparse_expr(right)}"
         case Call(name, args):
-            return f"{name}({', '.join(a.name if isinstance(a, Var) else number(a.value) for a in args)})"
+            return f"{name}({', '.join(a.name if isinstance(a, Var) else unparse_expr(a) for a in args)})"
         case Not(child):
             return f"!{_operand(child)}"
         case Always(lo, hi, child):

@@ -18,13 +18,17 @@ from stlkit.errors import DataError
 _EXACT = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
 
 
-def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = ()) -> pd.DataFrame:
+def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = (), *,
+               extra: bool = False) -> pd.DataFrame:
     """Read a CSV file whose header is exactly `columns` (name -> "int", "float" or "text"), in order.
 
     Every numeric cell must be a finite number, a whole one in "int" columns, and no cell may be
     empty; otherwise a `DataError` names the row (the line number in the file, the header being
     row 1), the values of the `keys` columns there, and the column. Blank lines at the end are
     ignored. Numeric columns come back as float64 or int64, text columns as strings.
+
+    With `extra`, further columns may follow `columns`: each must hold numbers, or nothing (NaN,
+    "not recorded"), and comes back as float64.
     """
     path = Path(path)
     if not path.is_file():
@@ -33,7 +37,10 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = ())
         header = f.readline().rstrip("\r\n")
     if not header.strip():
         raise DataError("the file is empty", file=str(path))
-    _check_header(path, header.split(","), list(columns))
+    got = header.split(",")
+    if extra:
+        columns = {**columns, **{c: "number?" for c in got[len(columns):] if c not in columns}}
+    _check_header(path, got, list(columns))
     dtype = {c: (str if kind == "text" else np.float64) for c, kind in columns.items()}
     try:
         df = pd.read_csv(path, dtype=dtype, skip_blank_lines=False, **_EXACT)
@@ -43,7 +50,8 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = ())
                         file=str(path)) from None
     except ValueError:  # a token that is not a number; find it in the raw text
         raw = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False)
-        checks = [(c, pd.to_numeric(raw[c], errors="coerce").isna().to_numpy(), _token_problem(raw, c, kind))
+        checks = [(c, (pd.to_numeric(raw[c], errors="coerce").isna() & ((raw[c].str.strip() != "") | (kind != "number?"))
+                       ).to_numpy(), _token_problem(raw, c, kind))
                   for c, kind in columns.items() if kind != "text"]
         raise require(path, raw, keys, checks, raising=False) or DataError("unreadable numbers", file=str(path))
     filled = df.notna().any(axis=1).to_numpy()
@@ -55,6 +63,8 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = ())
         a = df[c].to_numpy()
         if kind == "text":
             checks.append((c, df[c].isna().to_numpy(), lambda i: "missing value"))
+        elif kind == "number?":
+            checks.append((c, np.isinf(a), _raw_problem(path, c, kind)))
         else:
             bad = ~np.isfinite(a) | ((a != np.round(a)) if kind == "int" else False)
             checks.append((c, bad, _raw_problem(path, c, kind)))
@@ -112,6 +122,10 @@ def vehicle_rows(path: Path, df: pd.DataFrame, keys: Sequence[str]) -> tuple[np.
 
 
 def _check_header(path: Path, got: list[str], expected: list[str]) -> None:
+    twice = [c for k, c in enumerate(got) if c in got[:k]]
+    if twice:
+        raise DataError(f"row 1: column {got.index(twice[0], got.index(twice[0]) + 1) + 1} repeats the name "
+                        f"'{twice[0]}'; every column needs a name of its own", file=str(path))
     missing = [c for c in expected if c not in got]
     extra = [c for c in got if c not in expected]
     if missing or extra:
@@ -145,6 +159,8 @@ def _context(df: pd.DataFrame, i: int, keys: Sequence[str]) -> str:
 def _problem(token: str, kind: str) -> str:
     if token == "":
         return "missing value"
+    if kind == "number?":
+        return f"expected a number or nothing, got {token!r}"
     try:
         value = float(token)
     except ValueError:

@@ -7,14 +7,17 @@ with it at some frame of that span; everything else would only add NaN.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable, Mapping
 
 import numpy as np
 
-from stlkit.registry import Trace
-from stlkit.world import Dense, Scenario
+from stlkit.registry import LazySignals, Trace
+from stlkit.world import CHANNELS, Cut, Dense, Scenario, Traffic
 
-#: The signals every vehicle view offers to the predicates.
-SIGNALS = ("x", "y", "vx", "vy", "ax", "heading", "hx", "hy")
+#: The signals every vehicle offers from the trace, with their units; `stlkit.predicates` derives
+#: the others (speed, front, rear, left, right, lane) from these.
+SIGNALS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s^2", "ay": "m/s^2", "heading": "rad",
+           "length": "m", "width": "m", "hx": "m", "hy": "m"}
 
 
 def extents(length: np.ndarray, width: np.ndarray, heading: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -29,13 +32,39 @@ def extents(length: np.ndarray, width: np.ndarray, heading: np.ndarray | None) -
     return length / 2.0 * c + width / 2.0 * s, length / 2.0 * s + width / 2.0 * c
 
 
-def dense_signals(d: Dense, rotated: bool = False) -> dict[str, np.ndarray]:
-    """The predicate signals of a dense window, each (N, T)."""
-    length = np.broadcast_to(d.length[:, None], d.x.shape)
-    width = np.broadcast_to(d.width[:, None], d.x.shape)
-    hx, hy = extents(length, width, d.heading if rotated else None)
-    hx, hy = np.where(d.present, hx, np.nan), np.where(d.present, hy, np.nan)
-    return {"x": d.x, "y": d.y, "vx": d.vx, "vy": d.vy, "ax": d.ax, "heading": d.heading, "hx": hx, "hy": hy}
+def vehicle_signals(channel: Callable[[str], np.ndarray], length: np.ndarray, width: np.ndarray,
+                    present: np.ndarray, rotated: bool, columns: Mapping[str, Callable[[], np.ndarray]] = {}
+                    ) -> LazySignals:
+    """The signals of vehicles over a window, (N, T) each, computed when a rule first reads them.
+
+    `channel(name)` gives a kinematic channel (N, T); length and width are (N,); `columns` are the
+    input's own columns, as makers of (N, T) arrays. Every signal is NaN where a vehicle is absent.
+    """
+    shape = present.shape
+
+    def size(a: np.ndarray) -> Callable[[], np.ndarray]:
+        return lambda: np.where(present, a[:, None], np.nan)
+
+    def half(axis: int) -> Callable[[], np.ndarray]:
+        def make():
+            hx_hy = extents(length[:, None], width[:, None], channel("heading") if rotated else None)
+            return np.where(present, np.broadcast_to(hx_hy[axis], shape), np.nan)
+        return make
+
+    makers: dict[str, Callable[[], np.ndarray]] = {name: (lambda name=name: channel(name)) for name in CHANNELS}
+    makers.update(length=size(length), width=size(width), hx=half(0), hy=half(1))
+    makers.update({name: make for name, make in columns.items() if name not in makers})
+    return LazySignals(makers, shape)
+
+
+def dense_signals(d: Dense, rotated: bool = False) -> LazySignals:
+    """The signals of a dense window, each (N, T)."""
+    return vehicle_signals(lambda name: getattr(d, name), d.length, d.width, d.present, rotated)
+
+
+def first_row(signals: LazySignals) -> LazySignals:
+    """The signals of the first vehicle of (N, T) signals, (T,) each, as lazy as they were."""
+    return LazySignals({name: (lambda name=name: signals[name][0]) for name in signals}, signals.shape[1:])
 
 
 @dataclass(frozen=True)
@@ -54,6 +83,19 @@ def rotated_boxes(scenario: Scenario) -> bool:
     return scenario.source.get("format") != "highd"
 
 
+def window_signals(traffic: Traffic, cut: Cut, rotated: bool) -> LazySignals:
+    """The signals of the vehicles of a cut, channels and the input's own columns alike."""
+    columns = {name: (lambda a=a: cut.dense(a)) for name, a in traffic.columns.items()}
+    ks = cut.vehicles
+    return vehicle_signals(lambda name: cut.dense(getattr(traffic, name)), traffic.length[ks], traffic.width[ks],
+                           cut.present, rotated, columns)
+
+
+def signal_names(traffic: Traffic) -> list[str]:
+    """Every signal a trace of this traffic offers beyond the registry's: the input's own columns."""
+    return [name for name in traffic.columns if name not in SIGNALS]
+
+
 def ego_trace(scenario: Scenario, k: int) -> EgoTrace:
     """The trace with vehicle index k of the scenario as the ego."""
     tr = scenario.traffic
@@ -62,8 +104,7 @@ def ego_trace(scenario: Scenario, k: int) -> EgoTrace:
     overlap[k] = False
     others = np.flatnonzero(overlap)
     rotated = rotated_boxes(scenario)
-    ego = dense_signals(tr.window(t0, t1, np.array([k])), rotated)
-    around = tr.window(t0, t1, others)
-    trace = Trace({name: v[0] for name, v in ego.items()}, dense_signals(around, rotated), around.present,
-                  context=scenario.road)
+    ego = first_row(window_signals(tr, tr.cut(t0, t1, np.array([k])), rotated))
+    around = tr.cut(t0, t1, others)
+    trace = Trace(ego, window_signals(tr, around, rotated), around.present, context=scenario.road)
     return EgoTrace(trace, int(tr.ids[k]), t0, tr.ids[others])

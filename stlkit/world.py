@@ -13,7 +13,7 @@ the data. `Traffic.window` cuts out the dense [N, T] arrays of a time window whe
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -102,6 +102,24 @@ class Dense:
 
 
 @dataclass(frozen=True)
+class Cut:
+    """Where the rows of some vehicles land in dense (N, T) arrays of a time window."""
+
+    vehicles: np.ndarray  # (N,) vehicle indices k
+    t0: int
+    slot: np.ndarray  # (r,) dense row of each row taken
+    col: np.ndarray  # (r,) dense column of each row taken
+    rows: np.ndarray  # (r,) the rows taken
+    present: np.ndarray  # (N, T) bool
+
+    def dense(self, values: np.ndarray) -> np.ndarray:
+        """(R,) row values -> (N, T), NaN where a vehicle is absent."""
+        a = np.full(self.present.shape, np.nan)
+        a[self.slot, self.col] = values[self.rows]
+        return a
+
+
+@dataclass(frozen=True)
 class Traffic:
     """The vehicles of a scenario, one row per vehicle and sample.
 
@@ -123,6 +141,9 @@ class Traffic:
     length: np.ndarray  # (N,) [m] extent along the vehicle's heading
     width: np.ndarray  # (N,) [m]
     vehicle_class: np.ndarray  # (N,) str, "Car" or "Truck" in highD
+    #: The input's own numeric columns that are not channels (highD's dhw, thw, ttc, ...), (R,) each,
+    #: as recorded; rules read them as signals of each vehicle.
+    columns: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def num_vehicles(self) -> int:
@@ -161,8 +182,9 @@ class Traffic:
             raise KeyError(vehicle_id)
         return int(hit[0])
 
-    def window(self, t0: int, t1: int, vehicles: np.ndarray | None = None) -> Dense:
-        """Dense (N, T) arrays of samples t0 .. t1-1 for the given vehicle indices (all by default)."""
+    def cut(self, t0: int, t1: int, vehicles: np.ndarray | None = None) -> Cut:
+        """Where the rows of the given vehicle indices (all by default) fall in dense arrays of
+        samples t0 .. t1-1."""
         ks = np.arange(len(self.ids)) if vehicles is None else np.asarray(vehicles, dtype=np.int64)
         T = max(int(t1) - int(t0), 0)
         lo = np.clip(self.start[ks], t0, t1)  # (N,) first sample inside the window
@@ -175,12 +197,14 @@ class Traffic:
         rows = self.offsets[ks][slot] + (first - self.start[ks][slot]) + within
         present = np.zeros((len(ks), T), dtype=bool)
         present[slot, col] = True
-        out = {}
-        for name in CHANNELS:
-            a = np.full((len(ks), T), np.nan)
-            a[slot, col] = getattr(self, name)[rows]
-            out[name] = a
-        return Dense(ids=self.ids[ks], t0=int(t0), length=self.length[ks], width=self.width[ks], present=present, **out)
+        return Cut(ks, int(t0), slot, col, rows, present)
+
+    def window(self, t0: int, t1: int, vehicles: np.ndarray | None = None) -> Dense:
+        """Dense (N, T) arrays of samples t0 .. t1-1 for the given vehicle indices (all by default)."""
+        c = self.cut(t0, t1, vehicles)
+        ks = c.vehicles
+        return Dense(ids=self.ids[ks], t0=c.t0, length=self.length[ks], width=self.width[ks], present=c.present,
+                     **{name: c.dense(getattr(self, name)) for name in CHANNELS})
 
     @staticmethod
     def from_dense(dt: float, ids: np.ndarray, present: np.ndarray, length: np.ndarray, width: np.ndarray,

@@ -194,7 +194,8 @@ def test_duplicates_gaps_and_frames(tmp_path):
 
 @pytest.mark.parametrize("header, message", [
     ("frame,id,x,y,vx,vy,ax,ay,heading,length,width", "row 1: missing column(s) 'class'"),
-    ("frame,id,x,y,vx,vy,ax,ay,heading,length,width,class,lane", "row 1: unexpected column(s) 'lane'"),
+    ("frame,id,x,y,vx,vy,ax,ay,heading,length,width,class,x",
+     "row 1: column 13 repeats the name 'x'; every column needs a name of its own"),
     ("id,frame,x,y,vx,vy,ax,ay,heading,length,width,class",
      "row 1: column 1 is 'id' where 'frame' belongs; the columns must be in the order frame, id, x, y, vx, vy, ax, "
      "ay, heading, length, width, class"),
