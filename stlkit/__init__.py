@@ -5,16 +5,18 @@ world (`load_rules`, `check`, the highD readers) builds on it. Importing stlkit 
 torch nor matplotlib.
 """
 
+__version__ = "0.2.0"
+
 from stlkit.compile import Evaluator, compile_formula, robustness
 from stlkit.errors import (DataError, RuleBookError, StlError, StlNameError, StlSyntaxError, StlTypeError,
                            TraceError, UsageError)
 from stlkit.parser import parse_declarations, parse_formula
-from stlkit.registry import PredicateSpec, Registry, Trace
+from stlkit.registry import PredicateSpec, Registry, SignalSpec, Trace
 from stlkit.syntax import unparse
 
 __all__ = [
     "parse_formula", "parse_declarations", "unparse", "compile_formula", "robustness", "Evaluator",
-    "Registry", "PredicateSpec", "Trace", "load_rules", "check",
+    "Registry", "PredicateSpec", "SignalSpec", "Trace", "load_rules", "check", "results_frame", "__version__",
     "StlError", "StlSyntaxError", "StlNameError", "StlTypeError", "RuleBookError", "TraceError", "DataError",
     "UsageError",
 ]
@@ -30,4 +32,8 @@ def __getattr__(name):
         from stlkit.monitor import check
 
         return check
+    if name == "results_frame":
+        from stlkit.report import results_frame
+
+        return results_frame
     raise AttributeError(f"module 'stlkit' has no attribute {name!r}")

@@ -28,6 +28,14 @@ from stlkit.semantics import EGO, Names, bound_value, check_formula
 
 Fn = Callable[[Context], np.ndarray]
 
+#: How a future operator whose window runs past the end of the trace is judged. OBSERVED (the
+#: default) judges it on the samples observed. SATISFIED counts every obligation cut off by the end
+#: as met, VIOLATED as broken: the most and the least favourable continuations of the trace,
+#: judged through negations (an operator under `!` or left of `->` takes the other side). A
+#: verdict that differs between them depends on what happened after the end: it is inconclusive.
+OBSERVED, SATISFIED, VIOLATED = "observed", "satisfied", "violated"
+END = (OBSERVED, SATISFIED, VIOLATED)
+
 
 @dataclass(frozen=True)
 class Env:
@@ -36,9 +44,23 @@ class Env:
     vars: Mapping[str, int | None]  # variable -> vehicle axis (1-based), None for the ego
     depth: int = 0
     memo: dict = field(default_factory=dict, compare=False)  # shared by every node of one compilation
+    end: str = OBSERVED  # how future windows cut off by the end of the trace are judged (see END)
+    polarity: int = 1  # +1 under an even number of negations, -1 under an odd one, 0 under <->
 
     def inner(self, vars: Mapping[str, int | None], depth: int) -> Env:
-        return Env(self.names, self.dt, vars, depth, self.memo)
+        return Env(self.names, self.dt, vars, depth, self.memo, self.end, self.polarity)
+
+    def flipped(self, polarity: int | None = None) -> Env:
+        p = -self.polarity if polarity is None else polarity
+        return Env(self.names, self.dt, self.vars, self.depth, self.memo, self.end, p)
+
+    def cut_off(self) -> float | None:
+        """The value a future obligation cut off by the end of the trace takes here; None: judge
+        it on the samples observed."""
+        if self.end == OBSERVED or self.polarity == 0:
+            return None
+        holds = (self.end == SATISFIED) == (self.polarity > 0)
+        return np.inf if holds else -np.inf
 
 
 class _Shared:
@@ -103,15 +125,16 @@ def _batch_shape(trace: Trace) -> tuple[int, ...]:
 
 def compile_formula(formula: s.Formula | str, dt: float, *, registry: Registry | None = None,
                     params: Mapping[str, float] | None = None, defs: Mapping[str, s.Def] | None = None,
-                    signals=None, check: bool = True) -> Evaluator:
-    """Check `formula` and compile it for traces sampled every `dt` seconds."""
+                    signals=None, check: bool = True, end: str = OBSERVED) -> Evaluator:
+    """Check `formula` and compile it for traces sampled every `dt` seconds; `end` says how future
+    windows cut off by the end of the trace are judged (see END)."""
     if isinstance(formula, str):
         from stlkit.parser import parse_formula
 
         text = formula
         try:
             return compile_formula(parse_formula(text), dt, registry=registry, params=params, defs=defs,
-                                   signals=signals, check=check)
+                                   signals=signals, check=check, end=end)
         except StlError as err:
             raise err.located(text=text) from None
     if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
@@ -121,7 +144,9 @@ def compile_formula(formula: s.Formula | str, dt: float, *, registry: Registry |
     names = Names(registry, all_params, dict(defs or {}), signals)
     if check:
         check_formula(formula, names)
-    fn = _compile(formula, Env(names, float(dt), {EGO: None}))
+    if end not in END:
+        raise StlTypeError(f"end must be one of {', '.join(END)}, got {end!r}")
+    fn = _compile(formula, Env(names, float(dt), {EGO: None}, end=end))
     return Evaluator(formula, float(dt), all_params, fn)
 
 
@@ -167,7 +192,7 @@ def _compile(f: s.Formula, env: Env) -> Fn:
     if isinstance(f, (s.Const, s.Compare)):
         return _compile_node(f, env)
     free = _free(f, env.memo.setdefault("free", {}))
-    key = (f, tuple(sorted((v, env.vars.get(v, "param")) for v in free)), env.depth)
+    key = (f, tuple(sorted((v, env.vars.get(v, "param")) for v in free)), env.depth, env.polarity)
     entry = env.memo.get(key)
     if entry is None:
         entry = env.memo[key] = _Shared(_compile_node(f, env))
@@ -188,21 +213,28 @@ def _compile_node(f: s.Formula, env: Env) -> Fn:
         case s.Call():
             return _call(f, env)
         case s.Not(child):
-            c = _compile(child, env)
+            c = _compile(child, env.flipped())
             return lambda ctx: -c(ctx)
-        case s.And(l, r) | s.Or(l, r) | s.Implies(l, r) | s.Iff(l, r):
+        case s.Implies(l, r):
+            return _binary(f, _compile(l, env.flipped()), _compile(r, env))
+        case s.Iff(l, r):
+            return _binary(f, _compile(l, env.flipped(0)), _compile(r, env.flipped(0)))
+        case s.And(l, r) | s.Or(l, r):
             return _binary(f, _compile(l, env), _compile(r, env))
         case s.Always() | s.Eventually() | s.Historically() | s.Once():
-            return _windowed(f, _compile(f.child, env), samples(f, f.lo, env), samples(f, f.hi, env))
+            return _windowed(f, _compile(f.child, env), samples(f, f.lo, env), samples(f, f.hi, env),
+                             env.cut_off())
         case s.Previous(child):
             c = _compile(child, env)
             return lambda ctx: w.shift(c(ctx), -1, np.inf)
         case s.Next(child):
             c = _compile(child, env)
-            return lambda ctx: w.shift(c(ctx), 1, np.inf)
+            last = env.cut_off()
+            last = np.inf if last is None else last
+            return lambda ctx: w.shift(c(ctx), 1, last)
         case s.Until() | s.Since():
             return _until(f, _compile(f.left, env), _compile(f.right, env), samples(f, f.lo, env),
-                          samples(f, f.hi, env))
+                          samples(f, f.hi, env), env.cut_off())
         case s.Forall() | s.Exists():
             return _quantifier(f, env)
     raise TypeError(f"not a formula: {f!r}")
@@ -300,16 +332,24 @@ def _observed_mask(valid: np.ndarray, lo: int, hi: int | None, past: bool) -> np
     return (count == 0) & _nonempty(T, lo, past)
 
 
-def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None) -> Fn:
+def _cut(T: int, hi: int | None) -> np.ndarray:
+    """(T,) which samples have a future window [t + lo, t + hi] that runs past the end."""
+    t = np.arange(T)
+    return np.ones(T, dtype=bool) if hi is None else t + hi > T - 1
+
+
+def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None, cut_off: float | None = None) -> Fn:
     is_min = isinstance(f, (s.Always, s.Historically))
     past = isinstance(f, (s.Historically, s.Once))
     reduce = w.future_min if is_min else w.future_max
     identity = np.inf if is_min else -np.inf
+    # The unobserved rest of a cut-off window, when it is not judged on what was observed.
+    pad = None if past or cut_off is None or cut_off == identity else cut_off
 
     def run(x: np.ndarray) -> np.ndarray:
         return w.past(reduce, x, lo, hi) if past else reduce(x, lo, hi)
 
-    def evaluate(ctx):
+    def observed(ctx):
         x = child(ctx)
         nan = np.isnan(x)
         if not nan.any():
@@ -318,19 +358,34 @@ def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None) -> Fn:
         out[_observed_mask(~nan, lo, hi, past)] = np.nan
         return out
 
+    if pad is None:
+        return observed
+
+    def evaluate(ctx):
+        out = observed(ctx)
+        out[..., _cut(out.shape[-1], hi)] = pad  # min(., -inf) for G, max(., +inf) for F
+        return out
+
     return evaluate
 
 
-def _until(f: s.Formula, left: Fn, right: Fn, lo: int, hi: int | None) -> Fn:
+def _until(f: s.Formula, left: Fn, right: Fn, lo: int, hi: int | None, cut_off: float | None = None) -> Fn:
     op = w.since if isinstance(f, s.Since) else w.until
     past = isinstance(f, s.Since)
+    # A cut-off until may still be met after the end, if its left side held to the end.
+    hopeful = not past and cut_off == np.inf
 
     def evaluate(ctx):
         phi, psi = np.broadcast_arrays(left(ctx), right(ctx))
         missing = np.isnan(psi)
-        out = op(np.where(np.isnan(phi), np.inf, phi), np.where(missing, -np.inf, psi), lo, hi)
+        phi = np.where(np.isnan(phi), np.inf, phi)
+        out = op(phi, np.where(missing, -np.inf, psi), lo, hi)
         if missing.any():
             out[_observed_mask(~missing, lo, hi, past)] = np.nan
+        if hopeful:
+            to_end = np.minimum.accumulate(phi[..., ::-1], axis=-1)[..., ::-1]  # min of phi over [t, T-1]
+            cut = _cut(out.shape[-1], hi)
+            out[..., cut] = np.fmax(out[..., cut], to_end[..., cut])
         return out
 
     return evaluate

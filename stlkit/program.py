@@ -101,7 +101,8 @@ class RuleSet:
             raise err.located(file=file, text=_read(file) if file else None) from None
 
     def compile(self, rule: str, dt: float, registry: Registry | None = None,
-                overrides: Mapping[str, float] | None = None, part: s.Formula | None = None) -> Evaluator:
+                overrides: Mapping[str, float] | None = None, part: s.Formula | None = None,
+                end: str = "observed") -> Evaluator:
         """The evaluator of a rule's formula (or of `part` of it) for traces sampled every dt seconds,
         with the registry the rules were checked against unless told otherwise."""
         registry = registry or self.registry
@@ -112,7 +113,7 @@ class RuleSet:
         body = self.rules[rule].body if part is None else part
         result: list[Evaluator] = []
         self._located(lambda: result.append(compile_formula(body, dt, registry=registry, params=names.params,
-                                                            defs=self.defs, check=False)), rule)
+                                                            defs=self.defs, check=False, end=end)), rule)
         return result[0]
 
     def rulebook(self, name: str | None = None) -> RuleBook:

@@ -45,6 +45,28 @@ def read_scenarios(path: str | Path) -> list[Scenario]:
     return [read_plain(path)]
 
 
+def input_signals(paths) -> list[str]:
+    """The input's own columns that rules may read as signals, from the files' headers alone:
+    highD's derived tracks columns, a plain CSV's columns beyond the required ones."""
+    from stlkit.highd import DERIVED_TRACKS
+    from stlkit.plaincsv import COLUMNS
+
+    found: list[str] = []
+    for path in paths:
+        path = Path(path)
+        if is_highd(path):
+            names = list(DERIVED_TRACKS)
+        else:
+            try:
+                with open(path, newline="") as f:
+                    names = f.readline().rstrip("\r\n").split(",")
+            except OSError:
+                names = []
+            names = [n for n in names if n not in COLUMNS]
+        found += [n for n in names if n not in found]
+    return found
+
+
 def frame0(scenario: Scenario) -> int:
     """The file's frame number of sample 0: highD counts frames from 1."""
     if "frame0" in scenario.source:

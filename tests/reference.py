@@ -3,6 +3,11 @@
 Slow on purpose: the compiled evaluator is checked against this. It works on one unbatched trace:
 ego signals (T,), other vehicles (N, T) with NaN where absent, and a predicate registry whose
 functions are evaluated on scalars wrapped as 1-element arrays.
+
+Arithmetic is evaluated on Python floats: `x.name` reads vehicle x's signal (NaN where x is
+absent), `ego.name` and a bare `name` the ego's (a bare name may be a param instead), numbers are
+converted from their unit to SI here, and the functions abs, min, max, sqrt, clip are written out
+below, independently of the compiler's tables.
 """
 
 from __future__ import annotations
@@ -15,6 +20,43 @@ from stlkit import syntax as s
 from stlkit.registry import NUMBER, Context, Trace
 
 INF = math.inf
+
+#: A written unit's factor to SI (km/h divides by 3.6, as the language reference says).
+_TO_SI = {"m": 1.0, "km": 1000.0, "s": 1.0, "ms": 1e-3, "m/s": 1.0, "m/s^2": 1.0, "m/s²": 1.0,
+          "deg": math.pi / 180.0, "rad": 1.0}
+
+
+def si(value: float, unit: str | None) -> float:
+    """A number as written, in SI units."""
+    if unit is None:
+        return float(value)
+    if unit == "km/h":
+        return float(value) / 3.6
+    return float(value) * _TO_SI[unit]
+
+
+def _nan_in(args) -> bool:
+    return any(math.isnan(a) for a in args)
+
+
+def _min(*args):
+    return math.nan if _nan_in(args) else min(args)
+
+
+def _max(*args):
+    return math.nan if _nan_in(args) else max(args)
+
+
+def _sqrt(a):
+    return math.nan if math.isnan(a) or a < 0 else math.sqrt(a)
+
+
+def _clip(a, lo, hi):
+    return _min(_max(a, lo), hi)
+
+
+#: The functions of the arithmetic on floats; NaN in any argument gives NaN, as does sqrt below 0.
+FUNCTIONS = {"abs": abs, "min": _min, "max": _max, "sqrt": _sqrt, "clip": _clip}
 
 
 class _ScalarView:
@@ -65,7 +107,7 @@ class Reference:
             case s.Const(value):
                 return INF if value else -INF
             case s.Compare(left, op, right):
-                a, b = self.expr(left, t), self.expr(right, t)
+                a, b = self.expr(left, t, env), self.expr(right, t, env)
                 return a - b if op in (">", ">=") else b - a
             case s.Call(name, args):
                 if name in self.defs:
@@ -76,7 +118,7 @@ class Reference:
                 values = []
                 for kind, a in zip(spec.kinds, args):
                     if kind == NUMBER:
-                        values.append(float(a.value) if isinstance(a, s.Num) else float(self.params[a.name]))
+                        values.append(si(a.value, a.unit) if isinstance(a, s.Num) else float(self.params[a.name]))
                     else:
                         values.append(self.vehicle(env[a.name], t))
                 trace = Trace({k: v[..., t:t + 1] for k, v in self.signals.items()}, context=self.context)
@@ -142,21 +184,42 @@ class Reference:
             best = max(best, min(psi, inner))
         return best if observed else math.nan
 
-    def expr(self, e, t):
+    def expr(self, e, t, env=None):
+        """The value of expression e at sample t; env maps variables to vehicle indices (None = ego)."""
+        env = {"ego": None} if env is None else env
         match e:
-            case s.Num(v):
-                return v
-            case s.Signal(name):
-                return float(self.params[name]) if name in self.params else float(self.signals[name][t])
+            case s.Num(v, unit):
+                return si(v, unit)
+            case s.Signal(name, None) if name in self.params:
+                return float(self.params[name])
+            case s.Signal(name, None):
+                return self.signal(name, None, t)
+            case s.Signal(name, vehicle):
+                return self.signal(name, env[vehicle], t)
             case s.Neg(c):
-                return -self.expr(c, t)
+                return -self.expr(c, t, env)
             case s.BinOp(op, l, r):
-                a, b = self.expr(l, t), self.expr(r, t)
+                a, b = self.expr(l, t, env), self.expr(r, t, env)
                 if op == "/":
                     with np.errstate(divide="ignore", invalid="ignore"):
                         return float(np.divide(a, b))
                 return {"+": a + b, "-": a - b, "*": a * b}[op]
+            case s.Func(name, args):
+                return float(FUNCTIONS[name](*(self.expr(a, t, env) for a in args)))
         raise TypeError(e)
+
+    def signal(self, name, index, t):
+        """Signal `name` of the ego (index None) or of other vehicle `index` at t; NaN where it is absent."""
+        if index is not None and not self.present[index, t]:
+            return math.nan
+        spec = self.registry.signals.get(name) if self.registry is not None else None
+        if spec is not None and spec.fn is not None:  # a derived signal, computed from the vehicle
+            trace = Trace({k: v[..., t:t + 1] for k, v in self.signals.items()}, context=self.context)
+            value = spec.fn(Context(trace, self.params), self.vehicle(index, t))
+            return float(np.asarray(value).reshape(-1)[0])
+        if index is None:
+            return float(self.signals[name][t])
+        return float(self.others[name][index, t])
 
     def vehicle(self, index, t):
         if index is None:

@@ -91,13 +91,12 @@ def _generate(out, seed: int):
 
 
 def _check(path) -> None:
-    from stlkit.commands.check import _validate_rules, check_file, print_table
+    from stlkit.commands.check import check_file, make_options, print_table, validate_rules
 
     print(f"\n== 2. Every vehicle against the rules (no-overtaking sign at x = {SIGN_X:.0f} m)")
     print(f"   stlkit check {path} --no-overtaking {SIGN_X:.0f} --explain --top 8")
-    options = {"rules": None, "rule": None, "ego": None, "direction": None, "zones": [(SIGN_X, None)], "params": {},
-               "explain": True, "trace": False, "plot": False}
-    _validate_rules(options)
+    options = make_options([path], zones=[(SIGN_X, None)], explain=True)
+    validate_rules(options)
     report = check_file(str(path), options)
     print_table(report, top=8, explain=True)
 

@@ -30,8 +30,8 @@ def run(capsys, *argv):
 def test_table_lists_the_violation_and_exits_1(capsys, recording):
     code, out, err = run(capsys, "check", recording, "--explain")
     assert code == 1, err
-    assert "R_G1            1      3" in out
-    assert "vehicle 2: in_same_lane(ego, x) = +0.1325" in out
+    assert "R_G1            1      0      3" in out
+    assert "vehicle 2: keeps_safe_distance_prec(ego, x) decided; in_same_lane(ego, x) = +0.1325" in out
 
 
 def test_json_carries_verdicts_traces_and_culprits(capsys, recording):

@@ -168,10 +168,14 @@ def test_explain_names_the_vehicle_and_the_predicate_values():
                       2: {"x": 5.5 + 22 * t, "y": 1.75, "vx": 22.0},
                       3: {"x": 60 + 20 * t, "y": 8.75, "vx": 20.0}}, DT)
     (v,) = check(sc, RULES, ego=[1], rule_names=["R_G1"], explain=True)
-    assert v.culprit["vehicle"] == 2 and v.culprit["frame"] == 0
-    p = v.culprit["predicates"]
-    assert p["in_front_of(ego, x)"] == pytest.approx(1 / 200)
-    assert p["keeps_safe_distance_prec(ego, x)"] == pytest.approx((1 - 4) / 200)
+    # The gap of 1 + 2t m [t in s] stays short of the safe distance of 4 m; the robustness is
+    # max(-in_front_of, keeps_safe_distance_prec), lowest at t = 0.5 s, where both are 2 m / 200 m short.
+    assert v.first_violation_frame == 0 and v.worst_frame == 5
+    assert v.culprit["vehicle"] == 2 and v.culprit["frame"] == 5
+    assert v.culprit["decided_by"] == "keeps_safe_distance_prec(ego, x)"
+    p = v.culprit["atoms"]
+    assert p["in_front_of(ego, x)"] == pytest.approx(2 / 200)
+    assert p["keeps_safe_distance_prec(ego, x)"] == pytest.approx((2 - 4) / 200)
     assert p["in_same_lane(ego, x)"] == pytest.approx(0.1325)
 
 
