@@ -27,8 +27,8 @@ def ttc_at_least(ctx, a, b, t_min):
     so guard it in the rule: `in_same_lane(a, b) & in_front_of(a, b) -> ttc_at_least(a, b, 3 s)`.
 
     The robustness is in seconds, not scaled like the built-in predicates: -0.5 means half a
-    second short of t_min. (`stlkit check` clips a rule made only of predicates to [-1, 1], so
-    its report saturates at ±1 s; the verdict is unaffected.)
+    second short of t_min. (It is registered without `scaled=True`, so `stlkit check` reports a
+    rule that uses it unclipped, as a raw margin.)
 
     Not closing (vx_a <= vx_b): TTC is infinite by the usual convention, and the gap is safe at any
     distance. Rather than +inf, the predicate caps TTC at `ttc_max` (default 100 s; set it with

@@ -127,13 +127,17 @@ def _nan_as(v: float, instead: float) -> float:
 
 
 def is_scaled(f: s.Formula, rules: RuleSet) -> bool:
-    """Whether every atom of f (defs expanded) is a registered predicate, whose robustness is scaled
-    into [-1, 1], rather than a comparison, whose robustness is a raw margin."""
+    """Whether every atom of f (defs expanded) is a predicate whose robustness is scaled into
+    [-1, 1], such as the traffic predicates, rather than a comparison or a predicate of one's own,
+    whose robustness is a raw margin."""
     match f:
         case s.Compare():
             return False
         case s.Call(name):
-            return name not in rules.defs or is_scaled(rules.defs[name].body, rules)
+            if name in rules.defs:
+                return is_scaled(rules.defs[name].body, rules)
+            spec = rules.registry.predicates.get(name)
+            return spec is None or spec.scaled
         case s.Const():
             return True
     return all(is_scaled(getattr(f, k), rules) for k in ("child", "left", "right", "body") if hasattr(f, k))

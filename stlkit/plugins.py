@@ -202,12 +202,15 @@ def _import_module(name: str, base: Registry) -> tuple[types.ModuleType, _Plugin
 
 
 def _module_hint(name: str) -> str:
-    as_file = Path(*name.split(".")).with_suffix(".py")
-    if as_file.is_file():
-        return f"; did you mean the file {str(as_file)!r}?"
-    close = _close_py(Path("."), name)
+    parts = name.split(".")
+    folder, stem = Path(*parts[:-1]) if len(parts) > 1 else Path("."), parts[-1]
+    if (folder / f"{stem}.py").is_file():  # `examples.ttc_plugin` for examples/ttc_plugin.py
+        return f"; did you mean the file {str(folder / f'{stem}.py')!r}?"
+    close = _close_py(folder, stem) if folder.is_dir() else []
+    if not close and len(parts) == 1:  # `ttc_plugin` for examples/ttc_plugin.py
+        close = [str(p) for p in sorted(Path(".").glob(f"*/{stem}.py"))[:1]]
     if close:
-        return f"; did you mean the file {close[0]!r}?"
+        return f"; did you mean the file {str(folder / close[0]) if len(parts) > 1 else close[0]!r}?"
     top = name.split(".")[0]
     try:
         import pkgutil
@@ -246,10 +249,11 @@ def _guarded(run, plugin: _Plugin, base: Registry, missing: str | None = None):
         raise _raised(err, plugin) from None
     finally:
         for table, old in zip((base.predicates, base.signals), before):
-            changed += [n for n in {**table, **old} if table.get(n) is not old.get(n)]
-            if changed:
+            touched = [n for n in {**table, **old} if table.get(n) is not old.get(n)]
+            if touched:
                 table.clear()
                 table.update(old)
+                changed += touched
     if changed:
         raise PluginError(f"{plugin.me} registers {', '.join(map(repr, changed))} into the built-in registry "
                           f"itself, which is left as it was; {_MAKE_ONE}", file=plugin.file)
@@ -262,7 +266,8 @@ def _raised(err: BaseException, plugin: _Plugin) -> PluginError:
     what = type(err).__name__
     if isinstance(err, SyntaxError) and err.filename and _belongs(err.filename, plugin):
         file = plugin.file if plugin.path == Path(err.filename).resolve() else err.filename
-        out = PluginError(f"{plugin.me} has a syntax error: {what}: {err.msg}", file=file, line=err.lineno,
+        kind = "" if what == "SyntaxError" else f" ({what})"
+        out = PluginError(f"{plugin.me} has a syntax error{kind}: {err.msg}", file=file, line=err.lineno,
                           column=err.offset, text=_text(err.filename))
         out.original = err
         return out

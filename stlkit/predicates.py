@@ -27,7 +27,11 @@ ACCELERATION = 10.5  # [m/s²]
 ANGLE = np.pi  # [rad]
 
 REGISTRY = Registry(closed=True)
-predicate = REGISTRY.predicate
+
+
+def predicate(*kinds, **options):
+    """Register a traffic predicate: scaled into [-1, 1]."""
+    return REGISTRY.predicate(*kinds, scaled=True, **options)
 
 
 def scaled(raw: np.ndarray, scale: float) -> np.ndarray:

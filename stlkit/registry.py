@@ -38,6 +38,7 @@ class PredicateSpec:
     fn: Callable[..., np.ndarray]
     doc: str = ""
     params: Mapping[str, float] = field(default_factory=dict)  # params it reads, with defaults
+    scaled: bool = False  # its robustness is scaled into [-1, 1] (the traffic predicates are)
 
 
 @dataclass(frozen=True)
@@ -90,12 +91,17 @@ class Registry:
             out.add(spec)
         return out
 
-    def predicate(self, *kinds: str, name: str | None = None, params: Mapping[str, float] | None = None):
-        """Decorator: register `fn(ctx, *args)` as a predicate with the given argument kinds."""
+    def predicate(self, *kinds: str, name: str | None = None, params: Mapping[str, float] | None = None,
+                  scaled: bool = False):
+        """Decorator: register `fn(ctx, *args)` as a predicate with the given argument kinds.
+
+        `scaled` says that its robustness is scaled into [-1, 1] like the traffic predicates'; a
+        rule made only of scaled predicates is reported clipped to that range.
+        """
 
         def register(fn: Callable[..., np.ndarray]) -> Callable[..., np.ndarray]:
             self.add(PredicateSpec(name or fn.__name__, tuple(kinds), fn, (fn.__doc__ or "").strip(),
-                                   dict(params or {})))
+                                   dict(params or {}), scaled))
             return fn
 
         return register

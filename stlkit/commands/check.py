@@ -104,11 +104,9 @@ def load(options: dict):
     from stlkit.predicates import REGISTRY
     from stlkit.program import load_rules
 
-    registry = REGISTRY
-    if options["plugins"]:
-        from stlkit.plugins import load_plugins
+    from stlkit.plugins import load_plugins
 
-        registry = load_plugins(options["plugins"], REGISTRY)
+    registry = load_plugins(options["plugins"], REGISTRY)  # and the installed packages' entry points
     return load_rules(options["rules"] or None, registry=registry, signals=options["signals"])
 
 
