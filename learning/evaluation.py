@@ -53,10 +53,6 @@ class Episode:
     def violated(self) -> dict[str, bool]:
         return {r: v < 0 for r, v in self.robustness.items()}
 
-    @property
-    def time_to_goal(self) -> float | None:
-        return self.duration if self.goal_reached else None
-
     def to_json(self) -> dict:
         out = asdict(self)
         out.pop("path")

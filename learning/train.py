@@ -15,7 +15,7 @@ episode in progress (cut off, so its last target bootstraps from V): the environ
 nothing that a checkpoint lacks, and a resumed run draws, drives and fits exactly what the
 uninterrupted run would have.
 
-    stlkit train --rule R_I6 --steps 20000 --out runs/i6      (or python -m learning.train ...)
+    stlkit train --rule R_I6 --steps 20000 --out runs/i6
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import math
 import random
 import time
 from collections import deque
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -34,6 +34,7 @@ import numpy as np
 import torch
 
 from learning.agent import POINTS, CriticCost
+from learning.args import Args
 from learning.checkpoint import load_checkpoint, restore, rng_state, save_checkpoint, set_rng_state
 from learning.critic import Critic
 from learning.graph import Graph, StateBatch, build_graph
@@ -44,78 +45,6 @@ from planner.plan import baseline
 from planner.sim import EnvConfig, ReplayEnv
 from stlkit.errors import DataError, UsageError
 from stlkit.program import load_rules
-
-
-@dataclass
-class Args:
-    rule: str = "R_I6"
-    """the rule whose robustness is the reward (R_G1, R_I6, R_I2, or any rule of the rule files)"""
-    steps: int = 20000
-    """environment steps of 0.1 s to train for, rounded up to whole rollouts"""
-    out: Path = Path("runs/critic")
-    """the run folder"""
-    seed: int = 0
-    """seed of the critic's initial weights, the generated traffic, the episodes and the minibatches"""
-    resume: bool = False
-    """continue the run in the run folder from its last checkpoint"""
-    scenarios: Path | None = None
-    """a folder of highD recordings to drive in; default: generated traffic"""
-    rules: Path | None = None
-    """a rule file (or folder) that holds the rule; default: the built-in rules"""
-    threads: int = 1
-    """torch threads"""
-    rollout: int = 256
-    """environment steps per update"""
-    epochs: int = 8
-    """passes over a rollout per update"""
-    batch_size: int = 32
-    """states per minibatch"""
-    lr: float = 5e-4
-    """Adam learning rate"""
-    weight_decay: float = 1e-3
-    """Adam weight decay"""
-    gamma: float = 0.99
-    """discount per 0.1 s step"""
-    lam: float = 0.95
-    """GAE λ of the TD(λ) targets"""
-    max_grad_norm: float = 0.5
-    """gradient norm clip"""
-    value_weight: float = 0.1
-    """weight w of the critic's cost -w·V in the planner that drives"""
-    value_scale: float = 100.0
-    """the critic's output scale, that of the returns (hundreds)"""
-    checkpoint_every: int = 8
-    """updates between checkpoints (each ends the episode in progress)"""
-    level: int = 1
-    """sampling level of the planner"""
-    time_limit: float = 40.0
-    """[s] episode time limit"""
-
-    def __post_init__(self) -> None:
-        self.out = Path(self.out)
-        self.scenarios = None if self.scenarios is None else Path(self.scenarios)
-        self.rules = None if self.rules is None else Path(self.rules)
-        positive = {"steps": self.steps, "threads": self.threads, "rollout": self.rollout, "epochs": self.epochs,
-                    "batch_size": self.batch_size, "checkpoint_every": self.checkpoint_every}
-        for name, value in positive.items():
-            if not (isinstance(value, int) and value >= 1):
-                raise UsageError(f"--{name.replace('_', '-')} must be a positive integer, got {value!r}")
-        checks = [("seed", isinstance(self.seed, int) and self.seed >= 0, "a non-negative integer"),
-                  ("lr", self.lr > 0, "positive"), ("weight_decay", self.weight_decay >= 0, "non-negative"),
-                  ("gamma", 0 < self.gamma <= 1, "in (0, 1]"), ("lam", 0 <= self.lam <= 1, "in [0, 1]"),
-                  ("max_grad_norm", self.max_grad_norm > 0, "positive"),
-                  ("value_weight", self.value_weight >= 0, "non-negative"),
-                  ("value_scale", self.value_scale > 0, "positive"), ("level", self.level in (0, 1, 2, 3), "0-3"),
-                  ("time_limit", self.time_limit > 0, "positive")]
-        for name, ok, what in checks:
-            if not ok:
-                raise UsageError(f"--{name.replace('_', '-')} must be {what}, got {getattr(self, name)!r}")
-        if self.scenarios is not None and not self.scenarios.is_dir():
-            raise UsageError(f"--scenarios {self.scenarios}: not a folder of recordings")
-
-        rules = sorted(load_rules(self.rules).rules)
-        if self.rule not in rules:
-            raise UsageError(f"--rule {self.rule!r} is not a rule; the rules are {', '.join(rules)}")
 
 
 METRICS = ("step", "explained_variance", "episode_reward_mean", "value_loss", "steps_per_second")
@@ -369,10 +298,3 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     plot_curves(run)
     return run
 
-
-if __name__ == "__main__":
-    import sys
-
-    from stlkit.cli import main
-
-    sys.exit(main(["train", *sys.argv[1:]]))

@@ -58,14 +58,6 @@ class Obstacles:
                          length=np.asarray(length, float).ravel(), width=np.asarray(width, float).ravel(),
                          present=np.ones(shape, dtype=bool))
 
-    @staticmethod
-    def constant_velocity_from_dense(window: Dense, column: int, times: np.ndarray) -> Obstacles:
-        """Predict the vehicles present in `column` of a window at constant velocity from there."""
-        k = np.flatnonzero(window.present[:, column])
-        return Obstacles.constant_velocity(window.x[k, column], window.y[k, column], window.vx[k, column],
-                                           window.vy[k, column], window.length[k], window.width[k], times,
-                                           heading=window.heading[k, column])
-
 
 @dataclass(frozen=True, eq=False)
 class Collisions:

@@ -460,7 +460,6 @@ class Rollout:
 
     infos: list[dict] = field(default_factory=list)
     termination: str | None = None
-    total_reward: float = 0.0
 
 
 def rollout(env: ReplayEnv, seed: int | None = None, options: dict | None = None,
@@ -473,9 +472,8 @@ def rollout(env: ReplayEnv, seed: int | None = None, options: dict | None = None
     out = Rollout([info])
     done = False
     while not done:  # one iteration per replanning interval
-        _, reward, terminated, truncated, info = env.step(None)
+        _, _, terminated, truncated, info = env.step(None)
         out.infos.append(info if keep_plans else {**info, "plan": None})
-        out.total_reward += reward
         done = terminated or truncated
     out.termination = info["termination"]
     return out

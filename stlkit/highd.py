@@ -52,8 +52,6 @@ DERIVED_META = ("traveledDistance", "minXVelocity", "maxXVelocity", "meanXVeloci
 TRACKS_META = {"id": "int", "width": "float", "height": "float", "initialFrame": "int", "finalFrame": "int",
                "numFrames": "int", "class": "text", "drivingDirection": "int",
                **{c: "float" for c in DERIVED_META[:-1]}, "numLaneChanges": "int"}
-#: The recordingMeta columns computed from the trajectories.
-TOTALS = ("duration", "totalDrivenDistance", "totalDrivenTime", "numVehicles", "numCars", "numTrucks")
 RECORDING_META = {"id": "int", "frameRate": "int", "locationId": "int", "speedLimit": "float", "month": "text",
                   "weekDay": "text", "startTime": "text", "duration": "float", "totalDrivenDistance": "float",
                   "totalDrivenTime": "float", "numVehicles": "int", "numCars": "int", "numTrucks": "int",

@@ -1,0 +1,70 @@
+"""The trainer's options: one dataclass, read by `learning.train` and by `stlkit train`.
+
+Kept apart from the trainer, which imports torch, so that `stlkit train --help` answers at once
+and builds its options from these fields: their defaults, types and help.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from stlkit.errors import UsageError
+
+
+def opt(default, help: str):
+    """A field with its help text for the command line."""
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass
+class Args:
+    rule: str = opt("R_I6", 'the rule whose robustness is the reward (R_G1, R_I6, R_I2, or any rule of the rule files)')
+    steps: int = opt(20000, 'environment steps of 0.1 s to train for, rounded up to whole rollouts')
+    out: Path = opt(Path("runs/critic"), 'the run folder')
+    seed: int = opt(0, "seed of the critic's initial weights, the generated traffic, the episodes and the minibatches")
+    resume: bool = opt(False, 'continue the run in the run folder from its last checkpoint')
+    scenarios: Path | None = opt(None, 'a folder of highD recordings to drive in; default: generated traffic')
+    rules: Path | None = opt(None, 'a rule file (or folder) that holds the rule; default: the built-in rules')
+    threads: int = opt(1, 'torch threads')
+    rollout: int = opt(256, 'environment steps per update')
+    epochs: int = opt(8, 'passes over a rollout per update')
+    batch_size: int = opt(32, 'states per minibatch')
+    lr: float = opt(5e-4, 'Adam learning rate')
+    weight_decay: float = opt(1e-3, 'Adam weight decay')
+    gamma: float = opt(0.99, 'discount per 0.1 s step')
+    lam: float = opt(0.95, 'GAE λ of the TD(λ) targets')
+    max_grad_norm: float = opt(0.5, 'gradient norm clip')
+    value_weight: float = opt(0.1, "weight w of the critic's cost -w·V in the planner that drives")
+    value_scale: float = opt(100.0, "the critic's output scale, that of the returns (hundreds)")
+    checkpoint_every: int = opt(8, 'updates between checkpoints (each ends the episode in progress)')
+    level: int = opt(1, 'sampling level of the planner')
+    time_limit: float = opt(40.0, '[s] episode time limit')
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        self.scenarios = None if self.scenarios is None else Path(self.scenarios)
+        self.rules = None if self.rules is None else Path(self.rules)
+        positive = {"steps": self.steps, "threads": self.threads, "rollout": self.rollout, "epochs": self.epochs,
+                    "batch_size": self.batch_size, "checkpoint_every": self.checkpoint_every}
+        for name, value in positive.items():
+            if not (isinstance(value, int) and value >= 1):
+                raise UsageError(f"--{name.replace('_', '-')} must be a positive integer, got {value!r}")
+        checks = [("seed", isinstance(self.seed, int) and self.seed >= 0, "a non-negative integer"),
+                  ("lr", self.lr > 0, "positive"), ("weight_decay", self.weight_decay >= 0, "non-negative"),
+                  ("gamma", 0 < self.gamma <= 1, "in (0, 1]"), ("lam", 0 <= self.lam <= 1, "in [0, 1]"),
+                  ("max_grad_norm", self.max_grad_norm > 0, "positive"),
+                  ("value_weight", self.value_weight >= 0, "non-negative"),
+                  ("value_scale", self.value_scale > 0, "positive"), ("level", self.level in (0, 1, 2, 3), "0-3"),
+                  ("time_limit", self.time_limit > 0, "positive")]
+        for name, ok, what in checks:
+            if not ok:
+                raise UsageError(f"--{name.replace('_', '-')} must be {what}, got {getattr(self, name)!r}")
+        if self.scenarios is not None and not self.scenarios.is_dir():
+            raise UsageError(f"--scenarios {self.scenarios}: not a folder of recordings")
+
+        from stlkit.program import load_rules
+
+        rules = sorted(load_rules(self.rules).rules)
+        if self.rule not in rules:
+            raise UsageError(f"--rule {self.rule!r} is not a rule; the rules are {', '.join(rules)}")
