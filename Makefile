@@ -2,15 +2,19 @@
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
+# Where torch comes from. Empty: pip's configured index. On a stock machine, name PyTorch's CPU
+# index (see the README) so that the CPU build is installed rather than a multi-GB CUDA build.
+TORCH_INDEX_URL ?=
+TORCH_INDEX := $(if $(TORCH_INDEX_URL),--index-url $(TORCH_INDEX_URL),)
 
-.PHONY: demo test bench install clean
+.PHONY: demo test bench install lint clean
 
 $(BIN)/stlkit: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	# The CPU build of torch first: a plain `torch` requirement would pull a multi-GB CUDA build.
-	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[dev,bench]'
+	$(BIN)/pip install --quiet torch==2.13.0 $(TORCH_INDEX)
+	$(BIN)/pip install --quiet -e '.[planner,learning,dev,bench]'
 	touch $@
 
 install: $(BIN)/stlkit
@@ -18,8 +22,12 @@ install: $(BIN)/stlkit
 demo: install
 	bash scripts/demo.sh
 
-test: install
+test: install lint
 	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -p no:cacheprovider
+
+# The layers of docs/architecture.md, as import-linter contracts (pyproject.toml): a violation fails.
+lint: install
+	$(BIN)/lint-imports
 
 bench: install
 	for b in bench/bench_*.py; do OMP_NUM_THREADS=1 $(BIN)/python $$b || exit 1; done

@@ -19,9 +19,9 @@ import time
 import tempfile
 from pathlib import Path
 
-from stlkit.generator import GeneratorConfig, generate_recording
-from stlkit.monitor import check
-from stlkit.program import load_rules
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.monitor import check
+from stlkit.traffic.rulefiles import load_rules
 
 #: The safe distance of R_G1, once as the built-in predicate and once as arithmetic of signals.
 SAFE_DISTANCE = """

@@ -16,10 +16,10 @@ import time
 import numpy as np
 import torch
 
-from learning.critic import Critic, evaluate
-from learning.graph import StateBatch, build_graph
-from learning.td import fit_value, make_optimizer
-from stlkit.world import Road, Sign
+from stlkit.learning.critic import Critic, evaluate
+from stlkit.learning.graph import StateBatch, build_graph
+from stlkit.learning.td import fit_value, make_optimizer
+from stlkit.traffic.world import Road, Sign
 
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0, (Sign("no_overtaking", 560.0),))
 

@@ -22,9 +22,9 @@ import time
 import numpy as np
 from bench_planner import ROAD, scenes
 
-from planner.lattice import FrenetState, PlannerConfig
-from planner.plan import Planner, Situation, baseline
-from stlkit.world import Dense, Sign
+from stlkit.planner.lattice import FrenetState, PlannerConfig
+from stlkit.planner.plan import Planner, Situation, baseline
+from stlkit.traffic.world import Dense, Sign
 
 HISTORY = 3.5  # [s] of the ego's past given to the planner (the rules need 3 s)
 

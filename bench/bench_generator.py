@@ -15,8 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from stlkit.generator import GeneratorConfig, generate_recording
-from stlkit.highd import write_recording
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.highd import write_recording
 
 
 def timed(config: GeneratorConfig):

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stlkit.highd import read_recording, write_recording
-from stlkit.world import Road, Scenario, Traffic
+from stlkit.traffic.highd import read_recording, write_recording
+from stlkit.traffic.world import Road, Scenario, Traffic
 
 LANE = 3.75  # [m]
 DT = 0.04  # [s]

@@ -15,11 +15,11 @@ import time
 
 import numpy as np
 
-from planner import collision, feasibility
-from planner.collision import Obstacles
-from planner.cost import select, standard_terms
-from planner.lattice import FrenetState, PlannerConfig, sample
-from stlkit.world import Road
+from stlkit.planner import collision, feasibility
+from stlkit.planner.collision import Obstacles
+from stlkit.planner.cost import select, standard_terms
+from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
+from stlkit.traffic.world import Road
 
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 5000.0)
 

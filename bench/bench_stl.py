@@ -15,7 +15,7 @@ import tracemalloc
 
 import numpy as np
 
-from stlkit.compile import compile_formula
+from stlkit.lang.compile import compile_formula
 
 FORMULAS = ["G[0, 2](x > 0)", "H[0, 1](x > 0)", "a > 0 U[0, 1] b > 0", "G(a > 0 -> b > 0)"]
 DT = 0.04

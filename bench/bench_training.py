@@ -7,7 +7,7 @@ Two measurements, torch and numpy on one thread:
    candidate (375 × 4 points = 1 500 states, the worst case; target <= 20 ms), and the whole cycle
    of the baseline with and without the critic as a value cost (the planner values only its
    feasible, collision-free candidates).
-2. Training: `learning.train.train` for --steps environment steps (0.1 s each) on the same traffic,
+2. Training: `stlkit.learning.train.train` for --steps environment steps (0.1 s each) on the same traffic,
    the planner driving with the critic as its cost; steps per second over the whole run, updates
    and checkpoints included.
 
@@ -25,13 +25,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from learning.agent import CriticCost
-from learning.critic import Critic
-from learning.train import Args, train
-from planner.lattice import PlannerConfig, sample
-from planner.plan import baseline
-from planner.sim import EnvConfig, ReplayEnv
-from stlkit.generator import GeneratorConfig, generate_recording
+from stlkit.learning.agent import CriticCost
+from stlkit.learning.critic import Critic
+from stlkit.learning.train import Args, train
+from stlkit.planner.lattice import PlannerConfig, sample
+from stlkit.planner.plan import baseline
+from stlkit.planner.sim import EnvConfig, ReplayEnv
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
 
 
 def situations(traffic, count: int, seed: int = 0) -> list:

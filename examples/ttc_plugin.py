@@ -1,7 +1,7 @@
 """A plugin for stlkit: the time-to-collision predicate `ttc_at_least(a, b, t_min)`.
 
 Load it with `stlkit check RECORDING --rules examples/ttc.stl --plugin examples/ttc_plugin.py`,
-or in Python with `stlkit.plugins.load_plugins(["examples/ttc_plugin.py"], REGISTRY)`.
+or in Python with `stlkit.traffic.plugins.load_plugins(["examples/ttc_plugin.py"], REGISTRY)`.
 """
 
 import numpy as np

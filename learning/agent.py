@@ -1,7 +1,7 @@
 """The critic as a cost of the planner: V at a few points along every candidate, in one batch.
 
 The planner is the actor. At each planning instant it asks a critic for the value of each of its
-B candidates (`planner.plan.Critic`). `CriticCost` answers with V of the states the ego would be
+B candidates (`stlkit.planner.plan.Critic`). `CriticCost` answers with V of the states the ego would be
 in at the sample points along the candidate — its position, velocity and acceleration there, among
 the other vehicles where they will be at that time (`Situation.future()`: their recording in a
 replay, or a prediction) — reduced to one value per candidate. All B × P states become one
@@ -17,18 +17,18 @@ from typing import Sequence
 
 import numpy as np
 
-from learning.checkpoint import load_checkpoint, load_critic
-from learning.critic import Critic, evaluate
-from learning.graph import StateBatch
-from planner.lattice import Candidates
-from planner.plan import Situation
+from stlkit.learning.checkpoint import load_checkpoint, load_critic
+from stlkit.learning.critic import Critic, evaluate
+from stlkit.learning.graph import StateBatch
+from stlkit.planner.lattice import Candidates
+from stlkit.planner.plan import Situation
 
 POINTS = (5, 10, 15, 20)  # samples along a candidate (0.5, 1, 1.5 and 2 s at dt = 0.1 s)
 REDUCTIONS = ("mean", "min", "last")
 
 
 class CriticCost:
-    """A `planner.plan.Critic`: (Candidates (B, H+1), Situation) -> V (B,), higher is better.
+    """A `stlkit.planner.plan.Critic`: (Candidates (B, H+1), Situation) -> V (B,), higher is better.
 
     `points` are the candidate samples whose states are valued (1..H; 0 is now, the same for every
     candidate); `reduce` joins each candidate's P values: "mean" (the paper's sum of -V along the

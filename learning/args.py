@@ -1,4 +1,4 @@
-"""The trainer's options: one dataclass, read by `learning.train` and by `stlkit train`.
+"""The trainer's options: one dataclass, read by `stlkit.learning.train` and by `stlkit train`.
 
 Kept apart from the trainer, which imports torch, so that `stlkit train --help` answers at once
 and builds its options from these fields: their defaults, types and help.
@@ -63,7 +63,7 @@ class Args:
         if self.scenarios is not None and not self.scenarios.is_dir():
             raise UsageError(f"--scenarios {self.scenarios}: not a folder of recordings")
 
-        from stlkit.program import load_rules
+        from stlkit.traffic.rulefiles import load_rules
 
         rules = sorted(load_rules(self.rules).rules)
         if self.rule not in rules:

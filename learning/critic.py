@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from learning.graph import EDGE_FEATURES, EGO_FEATURES, NODE_FEATURES, Graph, StateBatch, build_graph
+from stlkit.learning.graph import EDGE_FEATURES, EGO_FEATURES, NODE_FEATURES, Graph, StateBatch, build_graph
 
 
 class MaxConv(nn.Module):

@@ -1,11 +1,11 @@
 """Driving held-out episodes with a planner and summing them up: rule verdicts, intervals, comparisons.
 
-Each episode is judged by `stlkit.monitor.check` on `env.episode()`, the episode as a Scenario
+Each episode is judged by `stlkit.traffic.monitor.check` on `env.episode()`, the episode as a Scenario
 with the ego added, so every verdict here is what `stlkit check` says on the episode's file. The
 statistics are over episodes: a share of violating episodes or a mean of minimum robustness,
 each with a percentile-bootstrap 95 % interval (resampling episodes with replacement). The rule
 book compares the two planners episode by episode on the same start: at the first rank where their
-violations differ, the smaller one is better (`stlkit.rulebook.compare`).
+violations differ, the smaller one is better (`stlkit.traffic.rulebook.compare`).
 """
 
 from __future__ import annotations
@@ -17,14 +17,15 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from planner.plan import Planner
-from planner.sim import EnvConfig, ReplayEnv, rollout
-from stlkit.monitor import check
-from stlkit.program import RuleBook, load_rules
-from stlkit.rulebook import compare, rank_scores
-from stlkit.scenarios import TrainingScenario
-from stlkit.traffic import extents
-from stlkit.world import Road
+from stlkit.planner.plan import Planner
+from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
+from stlkit.traffic.monitor import check
+from stlkit.lang.program import RuleBook
+from stlkit.traffic.rulefiles import load_rules
+from stlkit.traffic.rulebook import compare, rank_scores
+from stlkit.traffic.training import TrainingScenario
+from stlkit.traffic.traces import extents
+from stlkit.traffic.world import Road
 
 RULES = ("R_G1", "R_I6", "R_I2")
 CONFIDENCE = 0.95

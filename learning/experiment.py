@@ -1,15 +1,15 @@
 """The experiment: train the three critics, then compare the learned planner with the baseline on held-out traffic.
 
-1. Scenarios (`learning.scenario_set`): seeded 40 s windows of generated highD-format traffic (or of
+1. Scenarios (`stlkit.learning.experiment_set`): seeded 40 s windows of generated highD-format traffic (or of
    real highD recordings), each with a no-overtaking sign; 80 % train, 20 % held out.
-2. Training (`learning.train.train`): one phase per rule, R_I2, R_I6 and R_G1, in the training
+2. Training (`stlkit.learning.train.train`): one phase per rule, R_I2, R_I6 and R_G1, in the training
    windows' traffic only, each giving its own critic.
 3. The critics' weight: the learned planner adds each critic as a cost -w·V; w is chosen by driving
    the training windows from their own starts (`choose_weight`).
-4. Evaluation (`learning.evaluation`): on every held-out window, from the same start, the baseline
+4. Evaluation (`stlkit.learning.evaluation`): on every held-out window, from the same start, the baseline
    (the standard costs and the immediate rule robustness) and the learned planner (the same planner
    and weights plus the three critics); the monitor judges every episode.
-5. The paper's pictures (`learning.heatmap`, `learning.figures`) and the targets, written as
+5. The paper's pictures (`stlkit.learning.heatmap`, `stlkit.learning.figures`) and the targets, written as
    `results.md` and `results.json` (every number) in the output folder.
 
 Nothing is chosen by looking at the held-out windows: the planners and all their weights are fixed
@@ -59,7 +59,7 @@ class ExperimentConfig:
 
 def scenario_set(config: ExperimentConfig, log: Callable[[str], None] = print):
     """The windows of the experiment, generated or cut from the highD recordings."""
-    from learning import scenario_set as sets
+    from stlkit.learning import experiment_set as sets
 
     done = [0]
 
@@ -70,7 +70,7 @@ def scenario_set(config: ExperimentConfig, log: Callable[[str], None] = print):
 
     if config.highd is None:
         return sets.generated(config.scenarios, config.seed, progress=tick)
-    from stlkit.recordings import read_scenarios, recording_files
+    from stlkit.traffic.recordings import read_scenarios, recording_files
 
     recordings = [s for f in recording_files(config.highd) for s in read_scenarios(f)]
     return sets.from_recordings(recordings, config.scenarios, config.seed, progress=tick)
@@ -88,7 +88,7 @@ def training_traffic(train) -> list:
 
 def train_phases(config: ExperimentConfig, train, log: Callable[[str], None] = print) -> dict[str, dict]:
     """One critic per rule on the training windows' traffic; a finished phase is not run again."""
-    from learning.train import Args, train as run_phase
+    from stlkit.learning.train import Args, train as run_phase
 
     traffic = training_traffic(train)
     out = {}
@@ -155,8 +155,8 @@ def curve_summary(folder: Path) -> dict:
 
 
 def load_critics(folders: dict[str, Path]) -> dict[str, object]:
-    """Each phase's critic as a planner cost (`learning.agent.CriticCost`), by rule."""
-    from learning.agent import load_critic_cost
+    """Each phase's critic as a planner cost (`stlkit.learning.agent.CriticCost`), by rule."""
+    from stlkit.learning.agent import load_critic_cost
 
     return {rule: load_critic_cost(folder) for rule, folder in folders.items()}
 
@@ -173,7 +173,7 @@ def trained_weight(folder: Path) -> float | None:
 
 def planners(critics: dict[str, object], weight: float) -> dict:
     """The baseline and the learned planner: the same planner and weights, plus each critic as -weight·V."""
-    from planner.plan import baseline
+    from stlkit.planner.plan import baseline
 
     return {"baseline": baseline(), "learned": baseline(critics=tuple((c, weight) for c in critics.values()))}
 
@@ -186,8 +186,8 @@ def choose_weight(critics: dict[str, object], train, weights: tuple[float, ...],
     weight kept has the fewest collisions, then the fewest episodes that break R_G1, then R_I6,
     then R_I2 (the rule book's order), then is the smallest. Returns it and every weight's counts.
     """
-    from learning.evaluation import RULES, drive
-    from planner.plan import baseline
+    from stlkit.learning.evaluation import RULES, drive
+    from stlkit.planner.plan import baseline
 
     table = {}
     for w in (0.0, *weights):  # 0: the baseline, for reference
@@ -202,9 +202,9 @@ def choose_weight(critics: dict[str, object], train, weights: tuple[float, ...],
 
 def truck_and_sign(planners: dict, out: Path) -> dict:
     """Both planners in the hand-built truck-and-sign scenario, and its picture."""
-    from learning.evaluation import drive
-    from learning.figures import trajectories
-    from planner.scenarios import truck_and_sign as scenario
+    from stlkit.learning.evaluation import drive
+    from stlkit.learning.figures import trajectories
+    from stlkit.planner.truck_and_sign import truck_and_sign as scenario
 
     s = scenario()
     episodes = {name: drive(p, s, -1, name, keep_path=True) for name, p in planners.items()}
@@ -227,9 +227,9 @@ def heatmaps(critics: dict[str, object], scenarios, out: Path) -> dict:
     """The heatmap pair of every rule: R_I6 on an empty three-lane road with the sign at 300 m, R_G1
     and R_I2 at 25 m/s among the traffic of the scenario (of those given) with the most lanes and
     the most vehicles at its first sample."""
-    from learning.figures import heatmap_pair
-    from learning.heatmap import Grid, fall_start, robustness_map, value_map
-    from stlkit.world import Road, Sign
+    from stlkit.learning.figures import heatmap_pair
+    from stlkit.learning.heatmap import Grid, fall_start, robustness_map, value_map
+    from stlkit.traffic.world import Road, Sign
 
     result = {}
     empty = Road((0.0, 3.75, 7.5, 11.25), 0.0, 420.0, (Sign("no_overtaking", R_I6_SIGN),))
@@ -303,9 +303,9 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     """The experiment from scenarios to results.md; returns what results.json holds."""
     import torch
 
-    from learning.evaluation import evaluate
-    from learning.figures import curves
-    from learning.report import write_markdown
+    from stlkit.learning.evaluation import evaluate
+    from stlkit.learning.figures import curves
+    from stlkit.learning.report import write_markdown
 
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
@@ -377,7 +377,7 @@ def machine(config: ExperimentConfig) -> dict:
 
 
 def _kinds(windows) -> dict:
-    from learning.scenario_set import KINDS
+    from stlkit.learning.experiment_set import KINDS
 
     order = {k: i for i, k in enumerate(KINDS)}
     kinds: dict[str, dict[str, int]] = {}
@@ -447,8 +447,8 @@ def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) 
 
 def save_half(src: Path, dst: Path) -> Path:
     """The checkpoint at `src` rewritten at `dst` with float16 weights and no optimizer state."""
-    from learning.checkpoint import load_checkpoint, restore, save_checkpoint
-    from learning.critic import Critic
+    from stlkit.learning.checkpoint import load_checkpoint, restore, save_checkpoint
+    from stlkit.learning.critic import Critic
 
     ck = load_checkpoint(src)
     critic = Critic(**ck["critic"])

@@ -12,8 +12,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from learning.heatmap import Grid
-from stlkit.world import Dense, Road
+from stlkit.learning.heatmap import Grid
+from stlkit.traffic.world import Dense, Road
 
 COLOURS = {"R_I2": "tab:green", "R_I6": "tab:blue", "R_G1": "tab:red", "baseline": "tab:red", "learned": "tab:blue"}
 

@@ -9,7 +9,7 @@ with whole-array operations: Python never loops over states or vehicles. Only wh
 ego through the critic's layers matters to V, and `build_graph(states, hops=3)` builds just that
 part: the same V at a third of the edges.
 
-Frames. The road frame has x [m] along the road and y [m] to its left (`stlkit.world`). The *ego
+Frames. The road frame has x [m] along the road and y [m] to its left (`stlkit.traffic.world`). The *ego
 frame* of a state has its origin at the ego's centre and is rotated by the ego's heading ψ, so
 its x axis points where the ego points: p_ego = R(-ψ) (p - p_ego). Every position and velocity
 feature of a node or an edge is expressed in the ego frame of its state, whichever two vehicles
@@ -86,7 +86,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-from stlkit.world import Dense, Road
+from stlkit.traffic.world import Dense, Road
 
 NODE_FEATURES = ("PosEgoFrameX", "PosEgoFrameY", "Velocity", "Lane")
 EGO_FEATURES = ("Acceleration", "Velocity", "YawRate", "DistLeftBound", "DistRightBound",

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.rules_cost import RuleCost, ego_signals
-from stlkit.registry import Trace
-from stlkit.traffic import dense_signals
-from stlkit.world import Dense, Road
+from stlkit.planner.rules_cost import RuleCost, ego_signals
+from stlkit.lang.registry import Trace
+from stlkit.traffic.traces import dense_signals
+from stlkit.traffic.world import Dense, Road
 
 GOAL_AHEAD = 200.0  # [m] the ego's goal ahead of every cell, in the middle of the 150–350 m of training
 FALL = 0.1  # share of the left lane's drop that counts as the start of the fall
@@ -58,9 +58,9 @@ def frozen(others: Dense | None, column: int = 0) -> Dense:
 
 
 def value_map(critic, road: Road, grid: Grid, others: Dense | None = None, speed: float = 25.0) -> np.ndarray:
-    """V of the ego at every cell, (Y, X), by a `learning.critic.Critic`."""
-    from learning.critic import evaluate
-    from learning.graph import StateBatch
+    """V of the ego at every cell, (Y, X), by a `stlkit.learning.critic.Critic`."""
+    from stlkit.learning.critic import evaluate
+    from stlkit.learning.graph import StateBatch
 
     x, y = grid.cells()
     d = frozen(others)

@@ -79,7 +79,7 @@ def markdown(r: dict, figures: str = "figures") -> str:
 
     lines += ["## Held-out episodes", "",
               f"{n} held-out windows, each driven by both planners from the same start; every episode judged by "
-              "`stlkit.monitor.check` (what `stlkit check` says on the episode file). Intervals: percentile "
+              "`stlkit.traffic.monitor.check` (what `stlkit check` says on the episode file). Intervals: percentile "
               "bootstrap, 95 %, over episodes.", "",
               "| rule | planner | episodes violating | share [95 % CI] | mean min robustness [95 % CI] "
               "| mean time broken [s] |", "|---|---|---|---|---|---|"]

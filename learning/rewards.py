@@ -1,6 +1,6 @@
 """The rewards a critic learns from: a rule's robustness, and the progression towards the goal.
 
-Every reward is per executed 0.1 s step, from the `info` of `planner.sim.ReplayEnv.step`, which
+Every reward is per executed 0.1 s step, from the `info` of `stlkit.planner.sim.ReplayEnv.step`, which
 holds the n samples the step executed (n = 5, fewer when the episode ends inside the step). One
 training phase learns one rule, so a phase's reward is that rule's robustness plus progression:
 

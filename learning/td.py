@@ -18,8 +18,8 @@ from collections.abc import Iterator
 import numpy as np
 import torch
 
-from learning.critic import Critic
-from learning.graph import Graph
+from stlkit.learning.critic import Critic
+from stlkit.learning.graph import Graph
 
 GAMMA = 0.99  # discount per 0.1 s step
 LAMBDA = 0.95  # GAE λ

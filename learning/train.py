@@ -4,7 +4,7 @@ An actor-critic whose actor is the lattice planner (cleanrl's layout: one file, 
 The baseline planner, with the current critic added to its cost as -w·V, drives episodes in
 recorded traffic greedily; a new episode draws its scenario, start, goal and sign at random. Every
 executed 0.1 s step is a transition (the environment executes five per planning cycle) whose
-reward is the rule's robustness plus the progression towards the goal (`learning.rewards`).
+reward is the rule's robustness plus the progression towards the goal (`stlkit.learning.rewards`).
 After each rollout of 256 steps the critic is fitted to TD(λ) targets (GAE, γ = 0.99) by 8 epochs
 of minibatches of 32. One run per rule; each gives its own critic, and the planner combines any
 number of them with weights.
@@ -33,18 +33,18 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
-from learning.agent import POINTS, CriticCost
-from learning.args import Args
-from learning.checkpoint import load_checkpoint, restore, rng_state, save_checkpoint, set_rng_state
-from learning.critic import Critic
-from learning.graph import Graph, StateBatch, build_graph
-from learning.rewards import step_rewards
-from learning.td import explained_variance, fit_value, gae, make_optimizer
-from planner.lattice import PlannerConfig
-from planner.plan import baseline
-from planner.sim import EnvConfig, ReplayEnv
+from stlkit.learning.agent import POINTS, CriticCost
+from stlkit.learning.args import Args
+from stlkit.learning.checkpoint import load_checkpoint, restore, rng_state, save_checkpoint, set_rng_state
+from stlkit.learning.critic import Critic
+from stlkit.learning.graph import Graph, StateBatch, build_graph
+from stlkit.learning.rewards import step_rewards
+from stlkit.learning.td import explained_variance, fit_value, gae, make_optimizer
+from stlkit.planner.lattice import PlannerConfig
+from stlkit.planner.plan import baseline
+from stlkit.planner.sim import EnvConfig, ReplayEnv
 from stlkit.errors import DataError, UsageError
-from stlkit.program import load_rules
+from stlkit.traffic.rulefiles import load_rules
 
 
 METRICS = ("step", "explained_variance", "episode_reward_mean", "value_loss", "steps_per_second")
@@ -62,7 +62,7 @@ def training_traffic(seed: int) -> list:
     left), one dense with close cut-ins and hard braking (the safe distance), and a two-lane road
     whose left lane is a queue (the exceptions of driving faster than the left lane).
     """
-    from stlkit.generator import GeneratorConfig, generate_recording
+    from stlkit.traffic.generator import GeneratorConfig, generate_recording
 
     configs = [GeneratorConfig(duration=600.0, seed=seed, density=16.0, slow_trucks=0.5),
                GeneratorConfig(duration=600.0, seed=seed, density=24.0, cut_ins=0.2, hard_braking=2.0),
@@ -72,7 +72,7 @@ def training_traffic(seed: int) -> list:
 
 def read_traffic(folder: Path) -> list:
     """Every driving direction of every recording in a folder."""
-    from stlkit.recordings import read_scenarios, recording_files
+    from stlkit.traffic.recordings import read_scenarios, recording_files
 
     scenarios = [s for path in recording_files(folder) for s in read_scenarios(path) if s.traffic.num_vehicles]
     if not scenarios:

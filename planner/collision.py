@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.lattice import Candidates, PlannerConfig
-from stlkit.world import Dense
+from stlkit.planner.lattice import Candidates, PlannerConfig
+from stlkit.traffic.world import Dense
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,8 +15,8 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from planner.lattice import Candidates, PlannerConfig, brake_in_lane
-from stlkit.world import Road
+from stlkit.planner.lattice import Candidates, PlannerConfig, brake_in_lane
+from stlkit.traffic.world import Road
 
 
 @runtime_checkable
@@ -197,7 +197,7 @@ def select(c: Candidates, terms: list[CostTerm], feasible: np.ndarray, colliding
     sub-batch, which keeps expensive ones such as a critic or the rules cheap.
 
     Fallback: when no candidate is feasible and collision-free the ego brakes in its lane
-    (`planner.lattice.brake_in_lane`), and the Selection says so.
+    (`stlkit.planner.lattice.brake_in_lane`), and the Selection says so.
     """
     B = len(c)
     valid = np.asarray(feasible, dtype=bool) & ~np.asarray(colliding, dtype=bool)

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.lattice import Candidates, PlannerConfig
-from stlkit.world import Road
+from stlkit.planner.lattice import Candidates, PlannerConfig
+from stlkit.traffic.world import Road
 
 #: Constraint names, in the order they are checked and reported.
 CONSTRAINTS = ("speed", "acceleration", "curvature", "yaw_rate", "curvature_rate", "road")

@@ -20,8 +20,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from planner.frenet import evaluate, quartic_velocity_keeping, quintic
-from stlkit.world import Road
+from stlkit.planner.frenet import evaluate, quartic_velocity_keeping, quintic
+from stlkit.traffic.world import Road
 
 #: Lateral and speed samples per sampling level.
 SAMPLES_PER_LEVEL = (3, 5, 9, 17)
@@ -42,7 +42,7 @@ class PlannerConfig:
     length: float = 4.508  # [m]
     width: float = 1.61  # [m]
     wheelbase: float = 2.579  # [m]
-    # Kinematic limits checked by planner.feasibility.
+    # Kinematic limits checked by stlkit.planner.feasibility.
     a_max: float = 11.5  # [m/s²] acceleration and braking limit below the switching speed
     v_switch: float = 7.32  # [m/s] above it the limit falls as a_max·v_switch/v (engine power)
     kappa_max: float = 0.70  # [1/m] curvature limit (steering lock)

@@ -20,14 +20,14 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from planner import collision, feasibility
-from planner.collision import Collisions, Obstacles
-from planner.cost import CostTerm, Selection, evaluate, select, standard_terms, value_term
-from planner.feasibility import Feasibility
-from planner.lattice import Candidates, FrenetState, PlannerConfig, sample
-from planner.rules_cost import RuleCost, RuleEvaluation, take
-from stlkit.rulebook import best
-from stlkit.world import Dense, Road
+from stlkit.planner import collision, feasibility
+from stlkit.planner.collision import Collisions, Obstacles
+from stlkit.planner.cost import CostTerm, Selection, evaluate, select, standard_terms, value_term
+from stlkit.planner.feasibility import Feasibility
+from stlkit.planner.lattice import Candidates, FrenetState, PlannerConfig, sample
+from stlkit.planner.rules_cost import RuleCost, RuleEvaluation, take
+from stlkit.traffic.rulebook import best
+from stlkit.traffic.world import Dense, Road
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,10 +11,10 @@ the ego (e.g. `in_congestion(x)`) is computed once per cycle, not once per candi
 The violation of a rule is max(0, -ρ) at the worst of the candidate's horizon samples 1..H (sample
 0 is the present, the same for every candidate), or optionally its mean over them, and the cost is
 Σ weight·violation. For the rule-book mode the violations are also given per rank
-(`stlkit.rulebook.rank_scores`).
+(`stlkit.traffic.rulebook.rank_scores`).
 
 The ego is a rotated rectangle: its signals hx, hy are the half extents of the box around it
-(`stlkit.traffic.extents`), and so are the other vehicles', as the monitor judges every source but
+(`stlkit.traffic.traces.extents`), and so are the other vehicles', as the monitor judges every source but
 highD (whose boxes are recorded axis-aligned; `rotated=False` judges all boxes that way).
 """
 
@@ -26,16 +26,17 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from planner.lattice import Candidates
-from stlkit import syntax as s
-from stlkit.compile import Env, Evaluator, samples
-from stlkit.monitor import default_rule_names
-from stlkit.predicates import REGISTRY
-from stlkit.program import RuleBook, RuleSet, load_rules
-from stlkit.registry import Trace
-from stlkit.rulebook import rank_scores
-from stlkit.traffic import dense_signals, extents
-from stlkit.world import Dense, Road
+from stlkit.planner.lattice import Candidates
+from stlkit.lang import syntax as s
+from stlkit.lang.compile import Env, Evaluator, samples
+from stlkit.traffic.monitor import default_rule_names
+from stlkit.traffic.predicates import REGISTRY
+from stlkit.lang.program import RuleBook, RuleSet
+from stlkit.traffic.rulefiles import load_rules
+from stlkit.lang.registry import Trace
+from stlkit.traffic.rulebook import rank_scores
+from stlkit.traffic.traces import dense_signals, extents
+from stlkit.traffic.world import Dense, Road
 
 #: The ego signals a rule trace needs besides the box extents, which follow from the heading.
 EGO_SIGNALS = ("x", "y", "vx", "vy", "heading")

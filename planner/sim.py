@@ -1,7 +1,7 @@
 """The closed loop: the ego drives through recorded traffic that replays without reacting to it.
 
 An episode takes a recording (highD, the generator, or built by hand), resamples it to the
-planner's dt and cuts a training scenario from it with `stlkit.scenarios.cut_scenario`: a window,
+planner's dt and cuts a training scenario from it with `stlkit.traffic.training.cut_scenario`: a window,
 the ego 150–350 m before its goal at 15 m/s in a gap at least 3 m from every vehicle's box, and a
 no-overtaking sign (or it drives a training scenario cut beforehand). The others replay their
 recording, as in the paper's setup; the ego follows the chosen trajectory exactly for one
@@ -26,13 +26,13 @@ from typing import Any, Callable, Sequence, Union
 import gymnasium
 import numpy as np
 
-from planner.collision import overlap
-from planner.lattice import Candidates, FrenetState
-from planner.plan import Plan, Planner, Situation, baseline
-from planner.rules_cost import EGO_SIGNALS, RuleCost
-from stlkit.program import RuleSet
-from stlkit.scenarios import TrainingScenario, cut_scenario
-from stlkit.world import CHANNELS, Dense, Road, Scenario, Traffic
+from stlkit.planner.collision import overlap
+from stlkit.planner.lattice import Candidates, FrenetState
+from stlkit.planner.plan import Plan, Planner, Situation, baseline
+from stlkit.planner.rules_cost import EGO_SIGNALS, RuleCost
+from stlkit.lang.program import RuleSet
+from stlkit.traffic.training import TrainingScenario, cut_scenario
+from stlkit.traffic.world import CHANNELS, Dense, Road, Scenario, Traffic
 
 #: The ego's executed channels: the Traffic channels and the path's planar quantities.
 EGO_CHANNELS = CHANNELS + ("v", "a", "yaw_rate", "curvature")
@@ -96,7 +96,7 @@ class EnvConfig:
 
 def setup_episode(recording: Scenario, rng: np.random.Generator, config: EnvConfig, length: float, width: float,
                   horizon: int) -> TrainingScenario:
-    """A window of the recording with the ego's start, goal and sign, by `stlkit.scenarios.cut_scenario`.
+    """A window of the recording with the ego's start, goal and sign, by `stlkit.traffic.training.cut_scenario`.
 
     The window lasts the time limit and one horizon [samples] (or the whole recording, if shorter).
     Because the others do not react, a start is drawn again (up to `redraws` times) while a vehicle

@@ -7,12 +7,12 @@ torch nor matplotlib.
 
 __version__ = "0.2.0"
 
-from stlkit.compile import Evaluator, compile_formula, robustness
+from stlkit.lang.compile import Evaluator, compile_formula, robustness
 from stlkit.errors import (DataError, RuleBookError, StlError, StlNameError, StlSyntaxError, StlTypeError,
                            TraceError, UsageError)
-from stlkit.parser import parse_declarations, parse_formula
-from stlkit.registry import PredicateSpec, Registry, SignalSpec, Trace
-from stlkit.syntax import unparse
+from stlkit.lang.parser import parse_declarations, parse_formula
+from stlkit.lang.registry import PredicateSpec, Registry, SignalSpec, Trace
+from stlkit.lang.syntax import unparse
 
 __all__ = [
     "parse_formula", "parse_declarations", "unparse", "compile_formula", "robustness", "Evaluator",
@@ -25,15 +25,15 @@ __all__ = [
 def __getattr__(name):
     # The rule book and the traffic monitor import the traffic world; load them on first use.
     if name == "load_rules":
-        from stlkit.program import load_rules
+        from stlkit.traffic.rulefiles import load_rules
 
         return load_rules
     if name == "check":
-        from stlkit.monitor import check
+        from stlkit.traffic.monitor import check
 
         return check
     if name == "results_frame":
-        from stlkit.report import results_frame
+        from stlkit.traffic.report import results_frame
 
         return results_frame
     raise AttributeError(f"module 'stlkit' has no attribute {name!r}")

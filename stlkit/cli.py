@@ -1,31 +1,48 @@
-"""The `stlkit` command: a group of subcommands, one module each in `stlkit.commands`.
+"""The `stlkit` command: a group of subcommands, one module each.
 
-Command modules import only the standard library at top level (heavy imports happen inside
-`run`), so `stlkit --help` answers at once. Every input error becomes one line on stderr and
-exit status 2; a violated rule is exit status 1.
+The commands of the language and the traffic world are in `stlkit.commands`; the layers above
+(the planner's `simulate`, learning's `train`, `experiment`, `demo`) register theirs in the
+entry-point group `stlkit.commands`, so the CLI finds them without importing those layers. A
+command module defines HELP, add_arguments(parser) and run(args), and may name the install extra
+it needs (EXTRA) and the modules that extra brings (REQUIRES): without them the command says
+what to install. Command modules import only the standard library at top level (heavy imports
+happen inside `run`), so `stlkit --help` answers at once. Every input error becomes one line on
+stderr and exit status 2; a violated rule is exit status 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import sys
 
-from stlkit.errors import StlError
+from stlkit.errors import StlError, UsageError
 
-#: subcommand name -> module in stlkit.commands; each defines HELP, add_arguments(parser), run(args).
-COMMANDS = ("parse", "eval", "check", "generate", "simulate", "train", "experiment", "demo")
+#: The commands of stlkit.commands; the others come from the entry-point group GROUP.
+COMMANDS = ("parse", "eval", "check", "generate")
+GROUP = "stlkit.commands"
 
 
 def _available() -> list[tuple[str, object]]:
-    found = []
-    for name in COMMANDS:
-        try:
-            found.append((name, importlib.import_module(f"stlkit.commands.{name}")))
-        except ModuleNotFoundError as err:
-            if err.name != f"stlkit.commands.{name}":
-                raise
+    from importlib.metadata import entry_points
+
+    found = [(name, importlib.import_module(f"stlkit.commands.{name}")) for name in COMMANDS]
+    for ep in sorted(entry_points(group=GROUP), key=lambda ep: ep.name):
+        if ep.name not in COMMANDS:
+            found.append((ep.name, ep.load()))
     return found
+
+
+def _missing(module) -> str | None:
+    """What to install for a command whose extra is missing, or None when it is all there."""
+    absent = [name for name in getattr(module, "REQUIRES", ()) if importlib.util.find_spec(name) is None]
+    if not absent:
+        return None
+    extra = getattr(module, "EXTRA", None)
+    how = f"pip install 'stlkit[{extra}]'" if extra else f"pip install {' '.join(absent)}"
+    verb = "is" if len(absent) == 1 else "are"
+    return f"this command needs {' and '.join(absent)}, which {verb} not installed: {how}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module in _available():
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        p.set_defaults(_run=module.run, _module=module)
     return parser
 
 
@@ -53,6 +70,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        missing = _missing(args._module)
+        if missing:
+            raise UsageError(missing)
         return int(args._run(args) or 0)
     except StlError as err:
         print(f"stlkit {args.command}: error: {err}", file=sys.stderr)

@@ -16,8 +16,8 @@ import math
 
 import numpy as np
 
-from stlkit import syntax as s
-from stlkit.registry import NUMBER, Context, Trace
+from stlkit.lang import syntax as s
+from stlkit.lang.registry import NUMBER, Context, Trace
 
 INF = math.inf
 

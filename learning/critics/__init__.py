@@ -4,5 +4,5 @@ Each holds the final `critic.pt` of one training phase of `stlkit experiment` (w
 precision, no optimizer state), its `config.json` and its `metrics.csv`; `experiment.json` names
 the experiment they come from and the windows it held out, which `stlkit demo` drives. They are
 copied here by `stlkit experiment --out DIR --ship` and loaded with
-`learning.agent.load_critic_cost(folder)`, which reads them with `torch.load(weights_only=True)`.
+`stlkit.learning.agent.load_critic_cost(folder)`, which reads them with `torch.load(weights_only=True)`.
 """

@@ -27,9 +27,9 @@ def run(args) -> int:
     import numpy as np
     import pandas as pd
 
-    from stlkit.compile import compile_formula
+    from stlkit.lang.compile import compile_formula
     from stlkit.errors import DataError, UsageError
-    from stlkit.registry import Registry
+    from stlkit.lang.registry import Registry
 
     if args.dt is not None and not (args.dt > 0 and math.isfinite(args.dt)):
         raise UsageError(f"--dt must be a positive number of seconds, got {args.dt}")
@@ -78,7 +78,7 @@ def run(args) -> int:
     signals = columns
     params, defs = {}, {}
     if args.rules:
-        from stlkit.program import load_rules
+        from stlkit.lang.program import load_rules
 
         rs = load_rules(args.rules, registry=Registry())
         params, defs = rs.param_values(), rs.defs

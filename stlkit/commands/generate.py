@@ -29,9 +29,9 @@ def run(args) -> int:
     from pathlib import Path
 
     from stlkit.errors import UsageError
-    from stlkit.generator import GeneratorConfig, generate_recording
-    from stlkit.generator.simulate import WARM_UP
-    from stlkit.highd import write_recording
+    from stlkit.traffic.generator import GeneratorConfig, generate_recording
+    from stlkit.traffic.generator.simulate import WARM_UP
+    from stlkit.traffic.highd import write_recording
 
     if not 1 <= args.recordings <= 99:
         raise UsageError(f"--recordings must be in 1 … 99 (two-digit file names), got {args.recordings}")

@@ -5,16 +5,16 @@ import numpy as np
 import pytest
 import torch
 
-from learning.agent import CriticCost, load_critic_cost
-from learning.checkpoint import save_checkpoint
-from learning.critic import Critic, evaluate
-from learning.graph import StateBatch, build_graph
-from learning.train import executed_states
-from planner.lattice import PlannerConfig, sample
-from planner.plan import baseline
-from planner.sim import EnvConfig, ReplayEnv
+from stlkit.learning.agent import CriticCost, load_critic_cost
+from stlkit.learning.checkpoint import save_checkpoint
+from stlkit.learning.critic import Critic, evaluate
+from stlkit.learning.graph import StateBatch, build_graph
+from stlkit.learning.train import executed_states
+from stlkit.planner.lattice import PlannerConfig, sample
+from stlkit.planner.plan import baseline
+from stlkit.planner.sim import EnvConfig, ReplayEnv
 from stlkit.errors import DataError
-from stlkit.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
 
 
 @pytest.fixture(scope="module")

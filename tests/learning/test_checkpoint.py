@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from learning import checkpoint as ckpt
-from learning.checkpoint import load_checkpoint, load_critic, restore, rng_state, save_checkpoint, set_rng_state
-from learning.critic import Critic
-from learning.td import make_optimizer
+from stlkit.learning import checkpoint as ckpt
+from stlkit.learning.checkpoint import load_checkpoint, load_critic, restore, rng_state, save_checkpoint, set_rng_state
+from stlkit.learning.critic import Critic
+from stlkit.learning.td import make_optimizer
 from stlkit.errors import DataError
 
 

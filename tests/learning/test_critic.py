@@ -7,9 +7,9 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from learning.critic import Critic, MaxConv, evaluate
-from learning.graph import StateBatch, build_graph
-from learning.td import explained_variance, fit_value, make_optimizer
+from stlkit.learning.critic import Critic, MaxConv, evaluate
+from stlkit.learning.graph import StateBatch, build_graph
+from stlkit.learning.td import explained_variance, fit_value, make_optimizer
 from tests.learning.test_graph import ROAD
 from tests.learning.test_graph import ordinary_traffic as traffic
 

@@ -6,9 +6,9 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from learning.evaluation import Episode, back_in_rightmost_lane, bootstrap, rulebook_comparison
-from learning.scenario_set import LEAD, build_generated, plan_windows
-from stlkit.world import Road
+from stlkit.learning.evaluation import Episode, back_in_rightmost_lane, bootstrap, rulebook_comparison
+from stlkit.learning.experiment_set import LEAD, build_generated, plan_windows
+from stlkit.traffic.world import Road
 
 FIGURES = ("explained_variance.png", "episode_reward_mean.png", "heatmap_R_I2.png", "heatmap_R_I6.png",
            "heatmap_R_G1.png", "truck_and_sign.png")
@@ -17,7 +17,7 @@ FIGURES = ("explained_variance.png", "episode_reward_mean.png", "heatmap_R_I2.pn
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """Four windows, one rollout of training per phase: every step of the experiment, in seconds."""
-    from learning.experiment import ExperimentConfig, run
+    from stlkit.learning.experiment import ExperimentConfig, run
 
     out = tmp_path_factory.mktemp("experiment")
     lines = []
@@ -56,8 +56,8 @@ def test_tiny_experiment_writes_results_and_figures(tiny):
 
 
 def test_a_finished_experiment_reruns_without_training_and_ships(tiny, tmp_path):
-    from learning.agent import load_critic_cost
-    from learning.experiment import ExperimentConfig, run, ship
+    from stlkit.learning.agent import load_critic_cost
+    from stlkit.learning.experiment import ExperimentConfig, run, ship
 
     out, results, _ = tiny
     lines = []
@@ -151,8 +151,8 @@ def test_a_window_is_built_from_its_seed_alone_with_the_sign_ahead():
 
 
 def test_windows_of_recordings_hold_out_the_last_fifth_of_their_time():
-    from learning.scenario_set import from_recordings
-    from stlkit.generator import GeneratorConfig, generate_recording
+    from stlkit.learning.experiment_set import from_recordings
+    from stlkit.traffic.generator import GeneratorConfig, generate_recording
 
     recordings = generate_recording(GeneratorConfig(duration=240.0, lanes=2, seed=4))
     sset = from_recordings(recordings, count=6, seed=0)

@@ -8,9 +8,9 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from learning.graph import (EDGE_FEATURES, EGO_FEATURES, NODE_FEATURES, Graph, StateBatch, build_graph,
+from stlkit.learning.graph import (EDGE_FEATURES, EGO_FEATURES, NODE_FEATURES, Graph, StateBatch, build_graph,
                             no_overtaking_distance)
-from stlkit.world import Road, Sign, Traffic
+from stlkit.traffic.world import Road, Sign, Traffic
 
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0, (Sign("no_overtaking", 260.0), Sign("no_overtaking_end", 600.0)))
 L0, L1, L2 = 1.875, 5.625, 9.375  # lane centres [m]

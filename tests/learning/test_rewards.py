@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from learning.rewards import PROGRESS_WEIGHT, ROBUSTNESS_WEIGHT, progress_reward, robustness_reward, step_rewards
+from stlkit.learning.rewards import PROGRESS_WEIGHT, ROBUSTNESS_WEIGHT, progress_reward, robustness_reward, step_rewards
 
 
 def info(x, vx, rho=None):

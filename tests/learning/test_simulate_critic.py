@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from learning.checkpoint import save_checkpoint
-from learning.critic import Critic
+from stlkit.learning.checkpoint import save_checkpoint
+from stlkit.learning.critic import Critic
 from stlkit.cli import main
-from stlkit.plaincsv import write_plain
+from stlkit.traffic.plaincsv import write_plain
 from stlkit.testing import scenario_of
 
 

@@ -6,10 +6,10 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from learning.critic import Critic
-from learning.graph import Graph, StateBatch, build_graph
-from learning.td import GAMMA, explained_variance, fit_value, gae, minibatches, next_values
-from stlkit.world import Road
+from stlkit.learning.critic import Critic
+from stlkit.learning.graph import Graph, StateBatch, build_graph
+from stlkit.learning.td import GAMMA, explained_variance, fit_value, gae, minibatches, next_values
+from stlkit.traffic.world import Road
 
 
 def lambda_return(r, v, v_next, term, trunc, gamma, lam):

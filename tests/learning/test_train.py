@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-import learning.train as trainer
-from learning.agent import load_critic_cost
-from learning.train import METRICS, Args, read_metrics, train
+import stlkit.learning.train as trainer
+from stlkit.learning.agent import load_critic_cost
+from stlkit.learning.train import METRICS, Args, read_metrics, train
 from stlkit.cli import main as stlkit
 from stlkit.errors import DataError, UsageError
-from stlkit.generator import GeneratorConfig, generate_recording
-from stlkit.highd import write_recording
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.highd import write_recording
 
 # Small runs: rollouts of 32 steps (six or seven planning cycles), two epochs.
 SMALL = dict(rule="R_I6", rollout=32, epochs=2, checkpoint_every=2, seed=3)

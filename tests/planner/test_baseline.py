@@ -5,14 +5,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from planner import collision, feasibility
-from planner.collision import Obstacles
-from planner.lattice import PlannerConfig
-from planner.plan import Planner, baseline
-from planner.scenarios import truck_and_sign
-from planner.sim import EnvConfig, ReplayEnv, rollout
-from stlkit.generator import GeneratorConfig, generate_recording
-from stlkit.rulebook import compare
+from stlkit.planner import collision, feasibility
+from stlkit.planner.collision import Obstacles
+from stlkit.planner.lattice import PlannerConfig
+from stlkit.planner.plan import Planner, baseline
+from stlkit.planner.truck_and_sign import truck_and_sign
+from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.rulebook import compare
 
 
 @pytest.fixture(scope="module")

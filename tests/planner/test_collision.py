@@ -6,10 +6,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
-from planner import collision
-from planner.collision import Obstacles, overlap
-from planner.lattice import FrenetState, PlannerConfig, sample
-from stlkit.world import Road, Traffic
+from stlkit.planner import collision
+from stlkit.planner.collision import Obstacles, overlap
+from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
+from stlkit.traffic.world import Road, Traffic
 
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0)
 CFG = PlannerConfig(level=0)

@@ -7,12 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import collision, feasibility
-from planner.collision import Obstacles
-from planner.cost import (Acceleration, CallableTerm, GoalProgress, Heading, Jerk, LaneCentreOffset, SpeedDeviation,
+from stlkit.planner import collision, feasibility
+from stlkit.planner.collision import Obstacles
+from stlkit.planner.cost import (Acceleration, CallableTerm, GoalProgress, Heading, Jerk, LaneCentreOffset, SpeedDeviation,
                           evaluate, select, standard_terms, value_term)
-from planner.lattice import FrenetState, PlannerConfig, sample
-from stlkit.world import Road
+from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
+from stlkit.traffic.world import Road
 
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0)
 CFG = PlannerConfig(level=1)

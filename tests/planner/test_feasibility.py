@@ -7,10 +7,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.polynomial import polynomial as P
 
-from planner import feasibility
-from planner.frenet import quartic_velocity_keeping, quintic
-from planner.lattice import FrenetState, PlannerConfig, sample
-from stlkit.world import Road
+from stlkit.planner import feasibility
+from stlkit.planner.frenet import quartic_velocity_keeping, quintic
+from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
+from stlkit.traffic.world import Road
 
 ROAD = Road((0.0, 3.5, 7.0, 10.5), 0.0, 1000.0)
 CFG = PlannerConfig(level=0)

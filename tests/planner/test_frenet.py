@@ -5,7 +5,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from numpy.polynomial import polynomial as P
 
-from planner.frenet import evaluate, quartic_velocity_keeping, quintic
+from stlkit.planner.frenet import evaluate, quartic_velocity_keeping, quintic
 
 speeds = st.floats(0.0, 40.0)
 accels = st.floats(-8.0, 8.0)

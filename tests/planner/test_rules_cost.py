@@ -5,12 +5,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from planner.lattice import FrenetState, PlannerConfig, sample
-from planner.rules_cost import RuleCost, past_reach, rule_body
-from stlkit.monitor import check
-from stlkit.program import load_rules
-from stlkit.rulebook import rank_scores
-from stlkit.world import Dense, Road, Scenario, Sign, Traffic
+from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
+from stlkit.planner.rules_cost import RuleCost, past_reach, rule_body
+from stlkit.traffic.monitor import check
+from stlkit.traffic.rulefiles import load_rules
+from stlkit.traffic.rulebook import rank_scores
+from stlkit.traffic.world import Dense, Road, Scenario, Sign, Traffic
 
 CFG = PlannerConfig(level=0)
 DT, H = CFG.dt, CFG.steps

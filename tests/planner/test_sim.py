@@ -5,14 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from planner.lattice import PlannerConfig
-from planner.plan import Planner, baseline
-from planner.scenarios import truck_and_sign
-from planner.sim import EnvConfig, Observation, ReplayEnv, is_clear, resample, rollout
+from stlkit.planner.lattice import PlannerConfig
+from stlkit.planner.plan import Planner, baseline
+from stlkit.planner.truck_and_sign import truck_and_sign
+from stlkit.planner.sim import EnvConfig, Observation, ReplayEnv, is_clear, resample, rollout
 from stlkit.cli import main as stlkit
-from stlkit.generator import GeneratorConfig, generate_recording
-from stlkit.plaincsv import read_plain, write_plain
-from stlkit.world import Traffic
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.plaincsv import read_plain, write_plain
+from stlkit.traffic.world import Traffic
 
 
 @pytest.fixture(scope="module")
@@ -181,7 +181,7 @@ def test_the_planner_can_see_a_constant_velocity_prediction_instead_of_the_recor
 
 
 def test_stlkit_simulate_writes_the_episode_a_summary_and_a_picture(traffic, tmp_path, capsys):
-    from stlkit.highd import write_recording
+    from stlkit.traffic.highd import write_recording
 
     write_recording(traffic, tmp_path / "01_tracks.csv")
     out = tmp_path / "run"

@@ -1,7 +1,0 @@
-"""Reading and writing recordings: highD files and the plain trajectory CSV, in one place."""
-
-from stlkit.highd import read_recording, write_recording
-from stlkit.plaincsv import read_plain, write_plain
-from stlkit.recordings import read_scenarios, recording_files
-
-__all__ = ["read_recording", "write_recording", "read_plain", "write_plain", "read_scenarios", "recording_files"]

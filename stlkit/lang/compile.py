@@ -1,0 +1,460 @@
+"""Compile a formula once into a closure that maps a trace to robustness at every sample.
+
+Arrays have time last and any leading batch axes. Each quantified variable is an axis of its
+own, just before time, which its quantifier reduces; everything under k quantifiers has shape
+(*batch, N1 | 1, ..., Nk | 1, T). Defs are expanded here, by compiling their bodies with their
+parameters bound to the caller's vehicles. Interval bounds become sample counts here, so a bound
+that is not a whole multiple of dt is reported here.
+
+Absent vehicles are NaN. Quantifiers skip them; temporal operators skip NaN samples as if they
+were outside the window, and give NaN only where a window holds samples but none of them was
+observed (so an absent vehicle never satisfies a formula vacuously).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from stlkit.lang import syntax as s
+from stlkit.lang import windows as w
+from stlkit.errors import StlError, StlTypeError, TraceError
+from stlkit.lang.functions import FUNCTIONS
+from stlkit.lang.registry import NUMBER, Context, Registry, Trace, shapes
+from stlkit.lang.semantics import EGO, Names, bound_value, check_formula
+
+Fn = Callable[[Context], np.ndarray]
+
+#: How a future operator whose window runs past the end of the trace is judged. OBSERVED (the
+#: default) judges it on the samples observed. SATISFIED counts every obligation cut off by the end
+#: as met, VIOLATED as broken: the most and the least favourable continuations of the trace,
+#: judged through negations (an operator under `!` or left of `->` takes the other side). A
+#: verdict that differs between them depends on what happened after the end: it is inconclusive.
+OBSERVED, SATISFIED, VIOLATED = "observed", "satisfied", "violated"
+END = (OBSERVED, SATISFIED, VIOLATED)
+
+
+@dataclass(frozen=True)
+class Env:
+    names: Names
+    dt: float
+    vars: Mapping[str, int | None]  # variable -> vehicle axis (1-based), None for the ego
+    depth: int = 0
+    memo: dict = field(default_factory=dict, compare=False)  # shared by every node of one compilation
+    end: str = OBSERVED  # how future windows cut off by the end of the trace are judged (see END)
+    polarity: int = 1  # +1 under an even number of negations, -1 under an odd one, 0 under <->
+
+    def inner(self, vars: Mapping[str, int | None], depth: int) -> Env:
+        return Env(self.names, self.dt, vars, depth, self.memo, self.end, self.polarity)
+
+    def flipped(self, polarity: int | None = None) -> Env:
+        p = -self.polarity if polarity is None else polarity
+        return Env(self.names, self.dt, self.vars, self.depth, self.memo, self.end, p)
+
+    def cut_off(self) -> float | None:
+        """The value a future obligation cut off by the end of the trace takes here; None: judge
+        it on the samples observed."""
+        if self.end == OBSERVED or self.polarity == 0:
+            return None
+        holds = (self.end == SATISFIED) == (self.polarity > 0)
+        return np.inf if holds else -np.inf
+
+
+class _Shared:
+    """A compiled node that may occur more than once in a formula (after def expansion).
+
+    The three traffic conditions of R_I2, for example, share `in_same_lane(x, y) & in_front_of(x,
+    y)` over every pair of vehicles. A node met a second time with its free variables on the same
+    axes is computed once per evaluation and kept in the evaluation's cache.
+    """
+
+    __slots__ = ("fn", "shared")
+
+    def __init__(self, fn: Fn) -> None:
+        self.fn, self.shared = fn, False
+
+    def __call__(self, ctx: Context) -> np.ndarray:
+        if not self.shared:
+            return self.fn(ctx)
+        hit = ctx.cache.get(id(self))
+        if hit is None:
+            hit = ctx.cache[id(self)] = self.fn(ctx)
+        return hit
+
+
+def samples(node, bound: s.Bound, env: Env) -> int | None:
+    """A bound [s] as a whole number of samples; None for inf."""
+    seconds = bound_value(bound, env.names, node)
+    if math.isinf(seconds):
+        return None
+    k = seconds / env.dt
+    if abs(k - round(k)) > 1e-9 * max(1.0, abs(k)):
+        span = node.span
+        raise StlTypeError(f"interval bound {s.number(seconds)} s is not a whole multiple of dt = "
+                           f"{s.number(env.dt)} s ({k:.6g} samples)", line=span and span.line,
+                           column=span and span.column)
+    return int(round(k))
+
+
+@dataclass(frozen=True)
+class Evaluator:
+    """A compiled formula: call it with a `Trace` (or a dict of signal arrays) to get robustness."""
+
+    formula: s.Formula
+    dt: float
+    params: Mapping[str, float]
+    _fn: Fn = field(repr=False)
+
+    def __call__(self, trace: Trace | Mapping[str, np.ndarray]) -> np.ndarray:
+        if not isinstance(trace, Trace):
+            trace = Trace(trace)
+        out = np.asarray(self._fn(Context(trace, self.params)), dtype=float)
+        return np.broadcast_to(out, _batch_shape(trace) + (trace.length,)).copy()
+
+
+def _batch_shape(trace: Trace) -> tuple[int, ...]:
+    batch = [a[:-1] for a in shapes(trace.signals)] + [a[:-2] for a in shapes(trace.others)]
+    try:
+        return np.broadcast_shapes(*batch) if batch else ()
+    except ValueError:
+        raise TraceError(f"signals have batch shapes that do not broadcast: {sorted(set(batch))}") from None
+
+
+def compile_formula(formula: s.Formula | str, dt: float, *, registry: Registry | None = None,
+                    params: Mapping[str, float] | None = None, defs: Mapping[str, s.Def] | None = None,
+                    signals=None, check: bool = True, end: str = OBSERVED) -> Evaluator:
+    """Check `formula` and compile it for traces sampled every `dt` seconds; `end` says how future
+    windows cut off by the end of the trace are judged (see END)."""
+    if isinstance(formula, str):
+        from stlkit.lang.parser import parse_formula
+
+        text = formula
+        try:
+            return compile_formula(parse_formula(text), dt, registry=registry, params=params, defs=defs,
+                                   signals=signals, check=check, end=end)
+        except StlError as err:
+            raise err.located(text=text) from None
+    if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
+        raise StlTypeError(f"dt must be a positive number of seconds, got {dt!r}")
+    registry = registry or Registry()
+    all_params = {**registry.default_params(), **(params or {})}
+    names = Names(registry, all_params, dict(defs or {}), signals)
+    if check:
+        check_formula(formula, names)
+    if end not in END:
+        raise StlTypeError(f"end must be one of {', '.join(END)}, got {end!r}")
+    fn = _compile(formula, Env(names, float(dt), {EGO: None}, end=end))
+    return Evaluator(formula, float(dt), all_params, fn)
+
+
+def _free(f, seen: dict) -> frozenset[str]:
+    """Variables a formula mentions without binding them (calls to defs count their arguments)."""
+    key = id(f)
+    if key in seen:
+        return seen[key][1]
+    match f:
+        case s.Call(_, args):
+            out = frozenset(a.name for a in args if isinstance(a, s.Var))
+        case s.Forall(var, body) | s.Exists(var, body):
+            out = _free(body, seen) - {var}
+        case s.Compare(left, _, right):
+            out = _vehicles(left) | _vehicles(right)
+        case s.Const():
+            out = frozenset()
+        case _:
+            out = frozenset().union(*(_free(getattr(f, k), seen) for k in ("child", "left", "right", "body")
+                                      if hasattr(f, k)))
+    seen[key] = (f, out)  # keep f alive so its id stays unique
+    return out
+
+
+def _vehicles(e: s.Expr) -> frozenset[str]:
+    """The vehicle variables an expression reads signals of (`x` in `x.vx`; `ego` too)."""
+    match e:
+        case s.Signal(_, vehicle):
+            return frozenset((vehicle,)) if vehicle else frozenset()
+        case s.Neg(child):
+            return _vehicles(child)
+        case s.BinOp(_, left, right):
+            return _vehicles(left) | _vehicles(right)
+        case s.Func(_, args):
+            return frozenset().union(*(_vehicles(a) for a in args))
+    return frozenset()
+
+
+# --------------------------------------------------------------------------- nodes
+
+
+def _compile(f: s.Formula, env: Env) -> Fn:
+    if isinstance(f, (s.Const, s.Compare)):
+        return _compile_node(f, env)
+    free = _free(f, env.memo.setdefault("free", {}))
+    key = (f, tuple(sorted((v, env.vars.get(v, "param")) for v in free)), env.depth, env.polarity)
+    entry = env.memo.get(key)
+    if entry is None:
+        entry = env.memo[key] = _Shared(_compile_node(f, env))
+    else:
+        entry.shared = True
+    return entry
+
+
+def _compile_node(f: s.Formula, env: Env) -> Fn:
+    match f:
+        case s.Const(value):
+            fill = np.inf if value else -np.inf
+            return lambda ctx: np.full((1,) * env.depth + (ctx.trace.length,), fill)
+        case s.Compare(left, op, right):
+            lhs, rhs = _expr(left, env), _expr(right, env)
+            sub = (lambda a, b: a - b) if op in (">", ">=") else (lambda a, b: b - a)
+            return lambda ctx: _with_time(sub(lhs(ctx), rhs(ctx)), ctx, env)
+        case s.Call():
+            return _call(f, env)
+        case s.Not(child):
+            c = _compile(child, env.flipped())
+            return lambda ctx: -c(ctx)
+        case s.Implies(l, r):
+            return _binary(f, _compile(l, env.flipped()), _compile(r, env))
+        case s.Iff(l, r):
+            return _binary(f, _compile(l, env.flipped(0)), _compile(r, env.flipped(0)))
+        case s.And(l, r) | s.Or(l, r):
+            return _binary(f, _compile(l, env), _compile(r, env))
+        case s.Always() | s.Eventually() | s.Historically() | s.Once():
+            return _windowed(f, _compile(f.child, env), samples(f, f.lo, env), samples(f, f.hi, env),
+                             env.cut_off())
+        case s.Previous(child):
+            c = _compile(child, env)
+            return lambda ctx: w.shift(c(ctx), -1, np.inf)
+        case s.Next(child):
+            c = _compile(child, env)
+            last = env.cut_off()
+            last = np.inf if last is None else last
+            return lambda ctx: w.shift(c(ctx), 1, last)
+        case s.Until() | s.Since():
+            return _until(f, _compile(f.left, env), _compile(f.right, env), samples(f, f.lo, env),
+                          samples(f, f.hi, env), env.cut_off())
+        case s.Forall() | s.Exists():
+            return _quantifier(f, env)
+    raise TypeError(f"not a formula: {f!r}")
+
+
+def _with_time(a, ctx: Context, env: Env) -> np.ndarray:
+    """Give constant results their vehicle and time axes, so every node returns (..., T)."""
+    a = np.asarray(a, dtype=float)
+    if a.ndim < env.depth + 1:
+        a = np.broadcast_to(a, (1,) * env.depth + (ctx.trace.length,))
+    return a
+
+
+def _expr(e: s.Expr, env: Env) -> Fn:
+    match e:
+        case s.Num():
+            value = e.si
+            return lambda ctx: value
+        case s.Signal(name, vehicle):
+            if vehicle is None and name in env.names.params:
+                value = float(env.names.params[name])
+                return lambda ctx: value
+            return _signal(name, env.vars[vehicle] if vehicle else None, env)
+        case s.Neg(child):
+            c = _expr(child, env)
+            return lambda ctx: -c(ctx)
+        case s.BinOp(op, left, right):
+            a, b = _expr(left, env), _expr(right, env)
+            ops = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}
+            fn = ops[op]
+            if op == "/":
+                def divide(ctx):
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        return fn(a(ctx), b(ctx))
+                return divide
+            return lambda ctx: fn(a(ctx), b(ctx))
+        case s.Func(name, args):
+            apply = FUNCTIONS[name].apply
+            parts = [_expr(a, env) for a in args]
+            return lambda ctx: apply(*(p(ctx) for p in parts))
+    raise TypeError(f"not an expression: {e!r}")
+
+
+def _signal(name: str, var: int | None, env: Env) -> Fn:
+    """Signal `name` of the ego (var None) or of the vehicle on axis `var`, with the current axes.
+
+    A derived signal (the registry's `fn`) is computed from the vehicle's view once per evaluation.
+    """
+    depth = env.depth
+    spec = env.names.registry.signals.get(name)
+    if spec is None or spec.fn is None:
+        if var is None:
+            return lambda ctx: ctx.trace.signal(name, depth)
+        return lambda ctx: ctx.trace.view(var, depth)[name]
+    fn, key = spec.fn, ("signal", name, var, depth)
+
+    def derived(ctx):
+        hit = ctx.cache.get(key)
+        if hit is None:
+            hit = ctx.cache[key] = fn(ctx, ctx.trace.view(var, depth))
+        return hit
+
+    return derived
+
+
+def _binary(f: s.Formula, a: Fn, b: Fn) -> Fn:
+    match f:
+        case s.And():
+            return lambda ctx: np.minimum(a(ctx), b(ctx))
+        case s.Or():
+            return lambda ctx: np.maximum(a(ctx), b(ctx))
+        case s.Implies():
+            return lambda ctx: np.maximum(-a(ctx), b(ctx))
+        case s.Iff():
+            def iff(ctx):
+                x, y = a(ctx), b(ctx)
+                return np.minimum(np.maximum(-x, y), np.maximum(-y, x))
+            return iff
+    raise TypeError(f)
+
+
+def _nonempty(T: int, lo: int, past: bool) -> np.ndarray:
+    """(T,) which samples have a window that is not empty after clipping to the trace."""
+    t = np.arange(T)
+    return t - lo >= 0 if past else t + lo <= T - 1
+
+
+def _observed_mask(valid: np.ndarray, lo: int, hi: int | None, past: bool) -> np.ndarray:
+    """Where a non-empty window holds no observed sample (the result there is NaN)."""
+    T = valid.shape[-1]
+    v = valid[..., ::-1] if past else valid
+    count = w.window_count(v, lo, hi)
+    if past:
+        count = count[..., ::-1]
+    return (count == 0) & _nonempty(T, lo, past)
+
+
+def _cut(T: int, hi: int | None) -> np.ndarray:
+    """(T,) which samples have a future window [t + lo, t + hi] that runs past the end."""
+    t = np.arange(T)
+    return np.ones(T, dtype=bool) if hi is None else t + hi > T - 1
+
+
+def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None, cut_off: float | None = None) -> Fn:
+    is_min = isinstance(f, (s.Always, s.Historically))
+    past = isinstance(f, (s.Historically, s.Once))
+    reduce = w.future_min if is_min else w.future_max
+    identity = np.inf if is_min else -np.inf
+    # The unobserved rest of a cut-off window, when it is not judged on what was observed.
+    pad = None if past or cut_off is None or cut_off == identity else cut_off
+
+    def run(x: np.ndarray) -> np.ndarray:
+        return w.past(reduce, x, lo, hi) if past else reduce(x, lo, hi)
+
+    def observed(ctx):
+        x = child(ctx)
+        nan = np.isnan(x)
+        if not nan.any():
+            return run(x)
+        out = run(np.where(nan, identity, x))
+        out[_observed_mask(~nan, lo, hi, past)] = np.nan
+        return out
+
+    if pad is None:
+        return observed
+
+    def evaluate(ctx):
+        out = observed(ctx)
+        out[..., _cut(out.shape[-1], hi)] = pad  # min(., -inf) for G, max(., +inf) for F
+        return out
+
+    return evaluate
+
+
+def _until(f: s.Formula, left: Fn, right: Fn, lo: int, hi: int | None, cut_off: float | None = None) -> Fn:
+    op = w.since if isinstance(f, s.Since) else w.until
+    past = isinstance(f, s.Since)
+    # A cut-off until may still be met after the end, if its left side held to the end.
+    hopeful = not past and cut_off == np.inf
+
+    def evaluate(ctx):
+        phi, psi = np.broadcast_arrays(left(ctx), right(ctx))
+        missing = np.isnan(psi)
+        phi = np.where(np.isnan(phi), np.inf, phi)
+        out = op(phi, np.where(missing, -np.inf, psi), lo, hi)
+        if missing.any():
+            out[_observed_mask(~missing, lo, hi, past)] = np.nan
+        if hopeful:
+            to_end = np.minimum.accumulate(phi[..., ::-1], axis=-1)[..., ::-1]  # min of phi over [t, T-1]
+            cut = _cut(out.shape[-1], hi)
+            out[..., cut] = np.fmax(out[..., cut], to_end[..., cut])
+        return out
+
+    return evaluate
+
+
+def _quantifier(f: s.Forall | s.Exists, env: Env) -> Fn:
+    axis = env.depth + 1
+    inner = env.inner({**env.vars, f.var: axis}, axis)
+    body = _compile(f.body, inner)
+    n = f.at_least if isinstance(f, s.Exists) else 1
+    identity = np.inf if isinstance(f, s.Forall) else -np.inf
+
+    def evaluate(ctx):
+        present = ctx.trace.presence(axis, axis)  # (*batch, 1.., N, T)
+        values = np.where(present, body(ctx), identity)
+        # fmin / fmax skip the NaN of absent vehicles (and of vehicles the body finds unobserved).
+        if isinstance(f, s.Forall):
+            return np.fmin.reduce(values, axis=-2, initial=np.inf)
+        if n == 1:
+            return np.fmax.reduce(values, axis=-2, initial=-np.inf)
+        N = values.shape[-2]
+        if N < n:
+            return np.full(values.shape[:-2] + values.shape[-1:], -np.inf)
+        values[np.isnan(values)] = -np.inf
+        # A full sort along the vehicle axis is faster than np.partition on a non-contiguous axis.
+        return np.sort(values, axis=-2)[..., N - n, :]
+
+    return evaluate
+
+
+def _call(f: s.Call, env: Env) -> Fn:
+    names = env.names
+    if f.name in names.defs:
+        d = names.defs[f.name]
+        bindings = {p: env.vars[a.name] for p, a in zip(d.params, f.args)}
+        body = _compile(d.body, env.inner({EGO: None, **bindings}, env.depth))
+        return body
+    spec = names.registry.predicates[f.name]
+    args: list = []
+    for kind, a in zip(spec.kinds, f.args):
+        if kind == NUMBER:
+            args.append(a.si if isinstance(a, s.Num) else float(names.params[a.name]))
+        else:
+            args.append(env.vars[a.name])
+    depth = env.depth
+
+    def evaluate(ctx):
+        values = [a if isinstance(a, float) else ctx.trace.view(a, depth) for a in args]
+        return _with_time(spec.fn(ctx, *values), ctx, env)
+
+    return evaluate
+
+
+def compile_open(formula: s.Formula, dt: float, variables: tuple[str, ...], *, registry: Registry,
+                 params: Mapping[str, float], defs: Mapping[str, s.Def] | None = None) -> Callable[[Trace], np.ndarray]:
+    """Compile a formula whose free `variables` are bound to vehicle axes 1..k, outermost first.
+
+    The result maps a trace to an array (*batch, N | 1, ..., T) with one axis per variable: the
+    formula's value for every choice of vehicles, before any quantifier reduces them. The
+    explanation of a verdict reads which vehicle decided it from here.
+    """
+    names = Names(registry, {**registry.default_params(), **params}, dict(defs or {}))
+    env = Env(names, float(dt), {EGO: None, **{v: i + 1 for i, v in enumerate(variables)}}, len(variables))
+    fn = _compile(formula, env)
+    all_params = names.params
+    return lambda trace: np.asarray(fn(Context(trace, all_params)), dtype=float)
+
+
+def robustness(formula: s.Formula | str, signals: Trace | Mapping[str, np.ndarray], dt: float,
+               **options) -> np.ndarray:
+    """Robustness of `formula` at every sample of `signals` (arrays with time last)."""
+    return compile_formula(formula, dt, **options)(signals)

@@ -1,0 +1,268 @@
+"""Check every vehicle of a scenario against the rules: verdicts, traces and explanations.
+
+A rule `G(body)` is judged by the robustness of its body at each of the ego's frames (the trace);
+its robustness is the minimum of that trace. Rules of any other form are judged by their
+robustness at the ego's first frame. A rule made only of the built-in traffic predicates is
+clipped to [-1, 1], their common scale; a rule with comparisons of its own is reported in the SI
+units of its margins, unclipped (docs/language.md).
+
+The end of the ego's track cuts off future windows. `finite="weak"` judges them on what was
+observed, and calls an ego whose only violations would vanish if every cut-off obligation were
+met `inconclusive`; `finite="strong"` counts every cut-off obligation as broken.
+
+The explanation of the worst frame names the vehicle that decided the rule's outer quantifier
+there, the value of every atom of the rule's body for that vehicle (both sides of a comparison),
+and the atom that decided the robustness.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from stlkit.lang import syntax as s
+from stlkit.lang.compile import OBSERVED, SATISFIED, VIOLATED, compile_open
+from stlkit.errors import UsageError
+from stlkit.lang.program import RuleSet
+from stlkit.traffic.rulefiles import load_rules
+from stlkit.traffic.recordings import frame0
+from stlkit.lang.semantics import suggest
+from stlkit.traffic.traces import EgoTrace, ego_trace
+from stlkit.traffic.world import Scenario
+
+SATISFIED_, VIOLATED_, INCONCLUSIVE = "satisfied", "violated", "inconclusive"
+FINITE = ("weak", "strong")
+
+
+@dataclass
+class Verdict:
+    ego: int
+    rule: str
+    robustness: float  # min over the trace (in [-1, 1] for a rule of built-in predicates)
+    satisfied: bool  # the verdict is "satisfied"
+    first_violation_frame: int | None
+    first_violation_s: float | None
+    frames: np.ndarray = field(repr=False)  # (T,) frame numbers of the recording
+    trace: np.ndarray = field(repr=False)  # (T,) robustness of the rule's body at each frame
+    culprit: dict | None = None
+    verdict: str = SATISFIED_  # satisfied, violated or inconclusive
+    worst_frame: int | None = None  # the frame of the minimum (the first one, on a tie)
+    worst_s: float | None = None
+
+    def to_json(self, with_trace: bool = False) -> dict:
+        out = {"ego": self.ego, "rule": self.rule, "verdict": self.verdict, "satisfied": self.satisfied,
+               "robustness": number(self.robustness), "first_violation_frame": self.first_violation_frame,
+               "first_violation_s": self.first_violation_s, "worst_frame": self.worst_frame, "worst_s": self.worst_s}
+        if with_trace:
+            out["frames"] = [int(f) for f in self.frames]
+            out["trace"] = [number(v) for v in self.trace]
+        if self.culprit is not None:
+            out["culprit"] = self.culprit
+        return out
+
+
+def number(v: float) -> float | None:
+    """A robustness for a report: full precision (so that -1e-16 stays a violation), None for NaN."""
+    return None if math.isnan(v) else float(v)
+
+
+@dataclass
+class CompiledRule:
+    """A rule compiled for one dt: its body's evaluators and what explains it."""
+
+    name: str
+    body: s.Formula
+    evaluate: Callable  # the body's trace, judged as the chosen end of trace says
+    hopeful: Callable | None  # the body with every cut-off obligation met (weak: to tell inconclusive)
+    scaled: bool  # every atom is a built-in scaled predicate: clip to [-1, 1]
+    quantifier: s.Forall | s.Exists | None
+    per_vehicle: Callable | None  # body of the outer quantifier, one axis per vehicle
+    atoms: list[tuple[s.Formula, Callable, tuple[Callable, Callable] | None]]  # (atom, value, sides)
+
+
+def _outer_body(f: s.Formula) -> s.Formula:
+    return f.child if isinstance(f, s.Always) and f.lo == 0 and f.hi == math.inf else f
+
+
+def atoms(f: s.Formula) -> list[s.Formula]:
+    """The leaves of a formula's Boolean structure (calls, comparisons, temporal and quantified
+    subformulas), each once, in reading order."""
+    found: list[s.Formula] = []
+
+    def walk(node):
+        if isinstance(node, (s.Not, s.And, s.Or, s.Implies)):
+            for name in ("child", "left", "right"):
+                if hasattr(node, name):
+                    walk(getattr(node, name))
+        elif node not in found and not isinstance(node, s.Const):
+            found.append(node)
+
+    walk(f)
+    return found
+
+
+def _decide(f: s.Formula, value: Callable[[s.Formula], float]) -> tuple[float, s.Formula | None]:
+    """(robustness, the atom it comes from) of f's Boolean structure, from its atoms' values."""
+    match f:
+        case s.Not(child):
+            rho, atom = _decide(child, value)
+            return -rho, atom
+        case s.And(l, r):
+            return min(_decide(l, value), _decide(r, value), key=lambda p: _nan_as(p[0], math.inf))
+        case s.Or(l, r):
+            return max(_decide(l, value), _decide(r, value), key=lambda p: _nan_as(p[0], -math.inf))
+        case s.Implies(l, r):
+            (a, atom_a), b = _decide(l, value), _decide(r, value)
+            return max(b, (-a, atom_a), key=lambda p: _nan_as(p[0], -math.inf))  # a tie names the consequent
+        case s.Const(v):
+            return (math.inf if v else -math.inf), None
+    return value(f), f
+
+
+def _nan_as(v: float, instead: float) -> float:
+    """min and max skip NaN (an unobserved operand), as the evaluator does."""
+    return instead if math.isnan(v) else v
+
+
+def is_scaled(f: s.Formula, rules: RuleSet) -> bool:
+    """Whether every atom of f (defs expanded) is a predicate whose robustness is scaled into
+    [-1, 1], such as the traffic predicates, rather than a comparison or a predicate of one's own,
+    whose robustness is a raw margin."""
+    match f:
+        case s.Compare():
+            return False
+        case s.Call(name):
+            if name in rules.defs:
+                return is_scaled(rules.defs[name].body, rules)
+            spec = rules.registry.predicates.get(name)
+            return spec is None or spec.scaled
+        case s.Const():
+            return True
+    return all(is_scaled(getattr(f, k), rules) for k in ("child", "left", "right", "body") if hasattr(f, k))
+
+
+def compile_rules(rules: RuleSet, names: Sequence[str], dt: float, params: Mapping[str, float] | None = None,
+                  finite: str = "weak") -> list[CompiledRule]:
+    if finite not in FINITE:
+        raise UsageError(f"finite must be one of {', '.join(FINITE)}, got {finite!r}")
+    registry = rules.registry
+    out = []
+    values = {**registry.default_params(), **rules.param_values(params)}
+
+    def open_(f, variables):
+        return compile_open(f, dt, variables, registry=registry, params=values, defs=rules.defs)
+
+    for name in names:
+        body = _outer_body(rules.rules[name].body)
+        main = rules.compile(name, dt, overrides=params, part=body, end=OBSERVED if finite == "weak" else VIOLATED)
+        hopeful = rules.compile(name, dt, overrides=params, part=body, end=SATISFIED) if finite == "weak" else None
+        quantifier = body if isinstance(body, (s.Forall, s.Exists)) else None
+        inner, variables = (quantifier.body, (quantifier.var,)) if quantifier is not None else (body, ())
+        per_vehicle = open_(inner, variables) if quantifier is not None else None
+        explained = []
+        for atom in atoms(inner):
+            sides = None
+            if isinstance(atom, s.Compare):  # `side > 0` has the side's value as robustness
+                sides = (open_(s.Compare(atom.left, ">", s.Num(0.0)), variables),
+                         open_(s.Compare(atom.right, ">", s.Num(0.0)), variables))
+            explained.append((atom, open_(atom, variables), sides))
+        out.append(CompiledRule(name, body, main, hopeful, is_scaled(body, rules), quantifier, per_vehicle,
+                                explained))
+    return out
+
+
+def _explain(rule: CompiledRule, et: EgoTrace, t: int, frame: int) -> dict:
+    trace = et.trace
+    info: dict = {"frame": int(frame), "vehicle": None}
+    column = None
+    if rule.per_vehicle is not None and len(et.other_ids):
+        values = np.broadcast_to(rule.per_vehicle(trace), trace.present.shape)[:, t]  # (N,)
+        values = np.where(trace.present[:, t], values, np.nan)
+        if not np.isnan(values).all():
+            pick = np.nanargmin if isinstance(rule.quantifier, s.Forall) else np.nanargmax
+            column = int(pick(values))
+            info["vehicle"] = int(et.other_ids[column])
+    if rule.quantifier is not None and column is None:
+        info.update(atoms={}, sides={}, decided_by=None)
+        return info
+
+    def at(fn) -> float:
+        a = fn(trace)
+        if rule.quantifier is not None:
+            a = a[min(column, a.shape[0] - 1)]
+        return float(a[..., t])
+
+    value = {atom: at(fn) for atom, fn, _ in rule.atoms}
+    info["atoms"] = {s.unparse(atom): number(v) for atom, v in value.items()}
+    info["sides"] = {s.unparse(atom): [number(at(l)), number(at(r))] for atom, _, sides in rule.atoms
+                     if sides is not None for l, r in [sides]}
+    inner = rule.quantifier.body if rule.quantifier is not None else rule.body
+    _, decider = _decide(inner, lambda a: value.get(a, math.nan))
+    info["decided_by"] = s.unparse(decider) if decider is not None else None
+    return info
+
+
+def check(scenario: Scenario, rules: RuleSet | None = None, ego: Iterable[int] | None = None,
+          rule_names: Sequence[str] | None = None, params: Mapping[str, float] | None = None,
+          explain: bool = False, progress: Callable[[int], None] | None = None,
+          finite: str = "weak") -> list[Verdict]:
+    """Verdicts of every (ego, rule) pair; every vehicle is an ego and the default rules
+    (`RuleSet.default_rules`) are checked unless told otherwise."""
+    rules = rules or load_rules()
+    names = list(rule_names) if rule_names else rules.default_rules()
+    for n in names:
+        if n not in rules.rules:
+            raise UsageError(f"unknown rule {n!r} (the rules are {', '.join(rules.rules)}){suggest(n, rules.rules)}")
+    tr = scenario.traffic
+    compiled = compile_rules(rules, names, tr.dt, params, finite)
+    if ego is None:
+        indices = np.arange(tr.num_vehicles)
+    else:
+        wanted = list(ego)
+        known = set(int(i) for i in tr.ids)
+        for e in wanted:
+            if int(e) not in known:
+                raise UsageError(f"unknown ego id {e}; the recording has vehicle ids {tr.ids.min()}..{tr.ids.max()}")
+        indices = np.array([tr.index_of(int(e)) for e in wanted], dtype=int)
+    first_frame = frame0(scenario)
+    verdicts = []
+    for k in indices:  # a loop over egos; each ego's rules are evaluated over all its frames at once
+        et = ego_trace(scenario, int(k))
+        frames = first_frame + et.t0 + np.arange(et.trace.length)
+        for rule in compiled:
+            verdicts.append(_verdict(rule, et, frames, tr.dt, explain))
+        if progress:
+            progress(1)
+    return verdicts
+
+
+def _verdict(rule: CompiledRule, et: EgoTrace, frames: np.ndarray, dt: float, explain: bool) -> Verdict:
+    def judged(evaluate) -> np.ndarray:
+        out = np.asarray(evaluate(et.trace), dtype=float)
+        return np.clip(out, -1.0, 1.0) if rule.scaled else out
+
+    trace = judged(rule.evaluate)
+    observed = not np.isnan(trace).all()
+    robustness = float(np.nanmin(trace)) if observed else math.nan
+    bad = np.flatnonzero(trace < 0)
+    verdict = SATISFIED_ if not len(bad) else VIOLATED_
+    if len(bad) and rule.hopeful is not None and not (judged(rule.hopeful) < 0).any():
+        verdict = INCONCLUSIVE  # every violation comes from a window cut off by the end of the track
+    t = int(bad[0]) if len(bad) else None
+    worst = int(np.nanargmin(trace)) if observed else None
+    seconds = lambda i: round((et.t0 + i) * dt, 6)  # noqa: E731
+    v = Verdict(et.ego_id, rule.name, robustness, verdict == SATISFIED_, int(frames[t]) if t is not None else None,
+                seconds(t) if t is not None else None, frames, trace, verdict=verdict,
+                worst_frame=int(frames[worst]) if worst is not None else None,
+                worst_s=seconds(worst) if worst is not None else None)
+    if explain and worst is not None and verdict != SATISFIED_:
+        v.culprit = _explain(rule, et, worst, frames[worst])
+    return v
+
+
+def default_rule_names(rules: RuleSet) -> list[str]:
+    """The rules checked when none is named (see `RuleSet.default_rules`)."""
+    return rules.default_rules()

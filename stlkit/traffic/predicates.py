@@ -1,0 +1,247 @@
+"""The traffic predicates of the interstate rules, as vectorised functions over vehicle views.
+
+Definitions follow the CommonRoad traffic-rule monitor, specialised to a straight road in the
+road frame (x forward, y left). Each returns scaled robustness in [-1, 1]: the raw value divided
+by the scale of its kind and clipped. A vehicle occupies its bounding box, whose half extents
+along x and y are the signals `hx`, `hy` (the recorded box for highD, the box of the rotated
+rectangle for a vehicle with a heading, see `stlkit.traffic.traces.extents`).
+
+Every view attribute has the shape of the current quantifier axes, e.g. (*batch, N, 1, T), so
+these functions are plain broadcasting numpy and know nothing of batches or vehicles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stlkit.lang.registry import VEHICLE, Registry, SignalSpec
+from stlkit.traffic.traces import SIGNALS
+from stlkit.lang.units import DIMENSIONLESS
+from stlkit.traffic.world import Road
+
+# Scales [unit] of the four kinds of robustness; raw / scale is clipped to [-1, 1].
+LONGITUDINAL = 200.0  # [m]
+LATERAL = 20.0  # [m]
+SPEED = 69.44  # [m/s] (250 km/h)
+ACCELERATION = 10.5  # [m/s²]
+ANGLE = np.pi  # [rad]
+
+REGISTRY = Registry(closed=True)
+
+
+def predicate(*kinds, **options):
+    """Register a traffic predicate: scaled into [-1, 1]."""
+    return REGISTRY.predicate(*kinds, scaled=True, **options)
+
+
+def scaled(raw: np.ndarray, scale: float) -> np.ndarray:
+    out = np.multiply(raw, 1.0 / scale)
+    return np.minimum(np.maximum(out, -1.0, out=out), 1.0, out=out)
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def front(v):
+    """x + hx: the largest x of v's box [m]."""
+    return v.x + v.hx
+
+
+def rear(v):
+    """x - hx: the smallest x of v's box [m]."""
+    return v.x - v.hx
+
+
+def left(v):
+    """y + hy: the largest y of v's box [m]."""
+    return v.y + v.hy
+
+
+def right(v):
+    """y - hy: the smallest y of v's box [m]."""
+    return v.y - v.hy
+
+
+def _road(ctx) -> Road:
+    return ctx.world
+
+
+def lane(ctx, v):
+    """Index of the lane that holds the centre of v, 0 = rightmost; -1 right of the road, L left of it."""
+    y = v.y
+    return np.where(np.isnan(y), np.nan, _road(ctx).lane_of(y))
+
+
+# --------------------------------------------------------------------------- signals of every vehicle
+
+for _name, _unit in SIGNALS.items():
+    REGISTRY.add(SignalSpec(_name, _unit))
+for _name, _unit, _fn in (("front", "m", front), ("rear", "m", rear), ("left", "m", left), ("right", "m", right)):
+    REGISTRY.add(SignalSpec(_name, _unit, lambda ctx, v, fn=_fn: fn(v), (_fn.__doc__ or "").strip()))
+REGISTRY.add(SignalSpec("speed", "m/s", lambda ctx, v: np.hypot(v.vx, v.vy), "hypot(vx, vy)"))
+REGISTRY.add(SignalSpec("lane", DIMENSIONLESS, lane, (lane.__doc__ or "").strip()))
+
+
+def occupied_span(v, road: Road) -> tuple[np.ndarray, np.ndarray]:
+    """[lo, hi] [m]: the union of the lanes whose open interval the box of v overlaps."""
+    b = road.bounds
+    last = road.num_lanes - 1
+    first_lane = np.clip(np.searchsorted(b, right(v), side="right") - 1, 0, last)
+    last_lane = np.clip(np.searchsorted(b, left(v), side="left") - 1, 0, last)
+    return b[first_lane], b[last_lane + 1]
+
+
+def dist_to_lanes(v, lo, hi) -> np.ndarray:
+    """How far v must move to leave the lanes [lo, hi] (> 0 inside), or minus its gap to them."""
+    return np.minimum(hi - right(v), left(v) - lo)
+
+
+# An absent vehicle's x, y, hx, hy are NaN. searchsorted maps NaN to a lane, but every formula
+# below also subtracts the vehicle's own bounds, so its result is NaN as it must be.
+
+
+def _in_same_lane_raw(ctx, a, b):
+    road = _road(ctx)
+    lo_b, hi_b = occupied_span(b, road)
+    lo_a, hi_a = occupied_span(a, road)
+    return np.minimum(dist_to_lanes(a, lo_b, hi_b), dist_to_lanes(b, lo_a, hi_a))
+
+
+def _single_lane_raw(ctx, a):
+    road = _road(ctx)
+    b = road.bounds
+    lane = np.clip(np.searchsorted(b, a.y, side="right") - 1, 0, road.num_lanes - 1)
+    return np.minimum(b[lane + 1] - left(a), right(a) - b[lane])
+
+
+# --------------------------------------------------------------------------- lateral
+
+
+@predicate(VEHICLE, VEHICLE)
+def in_same_lane(ctx, a, b):
+    """a and b share a lane: min(dist(a, lanes(b)), dist(b, lanes(a))). [lateral]"""
+    return scaled(_in_same_lane_raw(ctx, a, b), LATERAL)
+
+
+@predicate(VEHICLE)
+def single_lane(ctx, a):
+    """a lies within the bounds of the lane of its centre. [lateral]"""
+    return scaled(_single_lane_raw(ctx, a), LATERAL)
+
+
+@predicate(VEHICLE)
+def in_rightmost_lane(ctx, a):
+    """a occupies lane 0: dist(a, {lane 0}). [lateral]"""
+    b = _road(ctx).bounds
+    return scaled(dist_to_lanes(a, b[0], b[1]), LATERAL)
+
+
+# --------------------------------------------------------------------------- longitudinal
+
+
+@predicate(VEHICLE, VEHICLE)
+def in_front_of(ctx, a, b):
+    """b is in front of a: rear(b) - front(a). [longitudinal]"""
+    return scaled(rear(b) - front(a), LONGITUDINAL)
+
+
+@predicate(VEHICLE, VEHICLE, params={"a_min": -10.5, "t_react": 0.4})
+def keeps_safe_distance_prec(ctx, a, b):
+    """a keeps a safe distance behind b: rear(b) - front(a) - d_safe, with
+    d_safe = v_a²/(2|a_min|) - v_b²/(2|a_min|) + v_a t_react. [longitudinal]"""
+    brake = 2.0 * abs(ctx.params["a_min"])
+    d_safe = a.vx ** 2 / brake - b.vx ** 2 / brake + a.vx * ctx.params["t_react"]
+    return scaled(rear(b) - front(a) - d_safe, LONGITUDINAL)
+
+
+@predicate(VEHICLE, VEHICLE)
+def cut_in(ctx, a, b):
+    """a cuts in front of b: it leaves its single lane, shares b's lane, and moves towards b's side."""
+    lateral = scaled(b.y - a.y, LATERAL)
+    heading = np.clip(a.heading / ANGLE, -1.0, 1.0)
+    towards = np.maximum(np.minimum(lateral, heading), np.minimum(-lateral, -heading))
+    return np.minimum(np.minimum(-single_lane(ctx, a), in_same_lane(ctx, a, b)), towards)
+
+
+@predicate(VEHICLE, VEHICLE)
+def left_of(ctx, a, b):
+    """a is beside b on its left: min(right(a) - left(b) [lat], front(b) - rear(a), front(a) - rear(b) [lon])."""
+    side = scaled(right(a) - left(b), LATERAL)
+    overlap = np.minimum(scaled(front(b) - rear(a), LONGITUDINAL), scaled(front(a) - rear(b), LONGITUDINAL))
+    return np.minimum(side, overlap)
+
+
+@predicate(VEHICLE, params={"detection_range": 50.0})
+def no_overtaking_sign(ctx, a):
+    """a is in a no-overtaking zone: from detection_range before a `no_overtaking` sign to the next
+    `no_overtaking_end` sign or the end of the road; min(x - start, end - x). [longitudinal]"""
+    road = _road(ctx)
+    best = np.full(np.shape(a.x), -np.inf)
+    for start, end in no_overtaking_zones(road, ctx.params["detection_range"]):
+        best = np.maximum(best, np.minimum(a.x - start, end - a.x))
+    return scaled(best + 0.0 * a.x, LONGITUDINAL)  # + 0 * x: NaN where a is absent
+
+
+def no_overtaking_zones(road: Road, detection_range: float) -> list[tuple[float, float]]:
+    """(start, end) [m] of each no-overtaking zone of the road."""
+    ends = sorted(s.x for s in road.signs if s.kind == "no_overtaking_end")
+    zones = []
+    for sign in sorted((s for s in road.signs if s.kind == "no_overtaking"), key=lambda s: s.x):
+        end = next((e for e in ends if e > sign.x), road.x_max)
+        zones.append((sign.x - detection_range, end))
+    return zones
+
+
+# --------------------------------------------------------------------------- speed
+
+
+@predicate(VEHICLE, VEHICLE)
+def drives_faster(ctx, a, b):
+    """a is faster than b: v_a - v_b. [speed]"""
+    return scaled(a.vx - b.vx, SPEED)
+
+
+@predicate(VEHICLE, VEHICLE)
+def drives_with_slightly_higher_speed(ctx, a, b):
+    """a is faster than b by at most 5.55 m/s (20 km/h). [speed]"""
+    dv = a.vx - b.vx
+    return scaled(np.minimum(dv, 5.55 - dv), SPEED)
+
+
+@predicate(VEHICLE)
+def has_congestion_velocity(ctx, a):
+    """v_a below 2.78 m/s (10 km/h). [speed]"""
+    return scaled(2.78 - a.vx, SPEED)
+
+
+@predicate(VEHICLE)
+def has_slow_moving_velocity(ctx, a):
+    """v_a below 8.33 m/s (30 km/h). [speed]"""
+    return scaled(8.33 - a.vx, SPEED)
+
+
+@predicate(VEHICLE)
+def has_queue_velocity(ctx, a):
+    """v_a below 16.67 m/s (60 km/h). [speed]"""
+    return scaled(16.67 - a.vx, SPEED)
+
+
+# --------------------------------------------------------------------------- acceleration
+
+
+@predicate(VEHICLE, params={"a_abrupt": -2.0})
+def brakes_abruptly(ctx, a):
+    """a decelerates harder than |a_abrupt|: a_abrupt - a_a. [acceleration]"""
+    return scaled(ctx.params["a_abrupt"] - a.ax, ACCELERATION)
+
+
+@predicate(VEHICLE, VEHICLE, params={"a_abrupt": -2.0})
+def brakes_abruptly_relative(ctx, a, b):
+    """a decelerates harder than b by more than |a_abrupt|: a_abrupt - (a_a - a_b). [acceleration]"""
+    return scaled(ctx.params["a_abrupt"] - (a.ax - b.ax), ACCELERATION)
+
+
+@predicate(VEHICLE, params={"speed_limit": 36.11})
+def keeps_speed_limit(ctx, a):
+    """v_a at most the speed limit (param speed_limit, default 130 km/h). [speed]"""
+    return scaled(ctx.params["speed_limit"] - a.vx, SPEED)

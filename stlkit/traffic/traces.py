@@ -1,0 +1,110 @@
+"""Traces of the traffic world: one vehicle as the ego, the vehicles around it as the others.
+
+The rules are judged per ego, over the frames the ego exists and against the vehicles present
+with it at some frame of that span; everything else would only add NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Mapping
+
+import numpy as np
+
+from stlkit.lang.registry import LazySignals, Trace
+from stlkit.traffic.world import CHANNELS, Cut, Dense, Scenario, Traffic
+
+#: The signals every vehicle offers from the trace, with their units; `stlkit.traffic.predicates` derives
+#: the others (speed, front, rear, left, right, lane) from these.
+SIGNALS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s^2", "ay": "m/s^2", "heading": "rad",
+           "length": "m", "width": "m", "hx": "m", "hy": "m"}
+
+
+def extents(length: np.ndarray, width: np.ndarray, heading: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Half extents [m] along x and y of a vehicle's axis-aligned bounding box.
+
+    With no heading, the box is the recorded one (highD records axis-aligned boxes); with a
+    heading θ, it is the bounding box of the rectangle rotated by θ.
+    """
+    if heading is None:
+        return length / 2.0, width / 2.0
+    c, s = np.abs(np.cos(heading)), np.abs(np.sin(heading))
+    return length / 2.0 * c + width / 2.0 * s, length / 2.0 * s + width / 2.0 * c
+
+
+def vehicle_signals(channel: Callable[[str], np.ndarray], length: np.ndarray, width: np.ndarray,
+                    present: np.ndarray, rotated: bool, columns: Mapping[str, Callable[[], np.ndarray]] = {}
+                    ) -> LazySignals:
+    """The signals of vehicles over a window, (N, T) each, computed when a rule first reads them.
+
+    `channel(name)` gives a kinematic channel (N, T); length and width are (N,); `columns` are the
+    input's own columns, as makers of (N, T) arrays. Every signal is NaN where a vehicle is absent.
+    """
+    shape = present.shape
+
+    def size(a: np.ndarray) -> Callable[[], np.ndarray]:
+        return lambda: np.where(present, a[:, None], np.nan)
+
+    def half(axis: int) -> Callable[[], np.ndarray]:
+        def make():
+            hx_hy = extents(length[:, None], width[:, None], channel("heading") if rotated else None)
+            return np.where(present, np.broadcast_to(hx_hy[axis], shape), np.nan)
+        return make
+
+    makers: dict[str, Callable[[], np.ndarray]] = {name: (lambda name=name: channel(name)) for name in CHANNELS}
+    makers.update(length=size(length), width=size(width), hx=half(0), hy=half(1))
+    makers.update({name: make for name, make in columns.items() if name not in makers})
+    return LazySignals(makers, shape)
+
+
+def dense_signals(d: Dense, rotated: bool = False) -> LazySignals:
+    """The signals of a dense window, each (N, T)."""
+    return vehicle_signals(lambda name: getattr(d, name), d.length, d.width, d.present, rotated)
+
+
+def first_row(signals: LazySignals) -> LazySignals:
+    """The signals of the first vehicle of (N, T) signals, (T,) each, as lazy as they were."""
+    return LazySignals({name: (lambda name=name: signals[name][0]) for name in signals}, signals.shape[1:])
+
+
+@dataclass(frozen=True)
+class EgoTrace:
+    """The trace of one ego: its samples t0 .. t0+T-1 of the scenario and the others' ids."""
+
+    trace: Trace
+    ego_id: int
+    t0: int
+    other_ids: np.ndarray  # (N,)
+
+
+def rotated_boxes(scenario: Scenario) -> bool:
+    """highD records axis-aligned boxes; every other source gives a heading, and its vehicles
+    occupy the bounding box of their rotated rectangle (as the planner's ego does)."""
+    return scenario.source.get("format") != "highd"
+
+
+def window_signals(traffic: Traffic, cut: Cut, rotated: bool) -> LazySignals:
+    """The signals of the vehicles of a cut, channels and the input's own columns alike."""
+    columns = {name: (lambda a=a: cut.dense(a)) for name, a in traffic.columns.items()}
+    ks = cut.vehicles
+    return vehicle_signals(lambda name: cut.dense(getattr(traffic, name)), traffic.length[ks], traffic.width[ks],
+                           cut.present, rotated, columns)
+
+
+def signal_names(traffic: Traffic) -> list[str]:
+    """Every signal a trace of this traffic offers beyond the registry's: the input's own columns."""
+    return [name for name in traffic.columns if name not in SIGNALS]
+
+
+def ego_trace(scenario: Scenario, k: int) -> EgoTrace:
+    """The trace with vehicle index k of the scenario as the ego."""
+    tr = scenario.traffic
+    t0, t1 = int(tr.start[k]), int(tr.end[k])
+    overlap = (tr.start < t1) & (tr.end > t0)
+    overlap[k] = False
+    others = np.flatnonzero(overlap)
+    rotated = rotated_boxes(scenario)
+    ego = first_row(window_signals(tr, tr.cut(t0, t1, np.array([k])), rotated))
+    around = tr.cut(t0, t1, others)
+    trace = Trace(ego, window_signals(tr, around, rotated), around.present, context=scenario.road)
+    return EgoTrace(trace, int(tr.ids[k]), t0, tr.ids[others])
