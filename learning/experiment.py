@@ -28,9 +28,11 @@ from typing import Callable
 
 import numpy as np
 
+from stlkit.traffic.rulefiles import builtin_params
+
 PHASES = ("R_I2", "R_I6", "R_G1")  # the trainer's order: the hardest rule first, as in the paper
 R_I6_SIGN = 300.0  # [m] where the R_I6 heatmap puts its sign
-DETECTION_RANGE = 50.0  # [m] the zone begins this far before the sign
+DETECTION_RANGE = builtin_params()["detection_range"]  # [m] the zone begins this far before the sign
 FORESIGHT = 15.0  # [m] how much earlier than the detection range the R_I6 value must start to fall
 HEATMAP_SPEED = 25.0  # [m/s] the ego's speed on the heatmaps
 #: The critics' weights that the experiment chooses from, on the training windows (0.1: the trainer's).

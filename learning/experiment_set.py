@@ -38,7 +38,7 @@ from stlkit.planner.sim import EnvConfig, resample, setup_episode
 from stlkit.errors import TraceError, UsageError
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.training import SIGN_RANGE, TrainingScenario, cut
-from stlkit.traffic.world import Scenario, Sign
+from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Scenario, Sign
 
 KINDS = {"free": 0.40, "slow_trucks": 0.30, "hard_braking": 0.15, "slow_left": 0.15}
 HELD_OUT = 0.2  # share of the windows kept for evaluation
@@ -47,7 +47,6 @@ HORIZON = 20  # samples of the planner's horizon; a window covers the time limit
 DETECTION_RANGE = 50.0  # [m] a no-overtaking zone begins this far before its sign
 LEAD = 30.0  # [m] least distance from the ego's start to the beginning of the zone
 RECORDED = 45.0  # [s] of generated traffic per window: 40 s, one 2 s horizon and some slack
-EGO_LENGTH, EGO_WIDTH = 4.508, 1.61  # [m] the planner's vehicle
 #: [s] no replayed vehicle may reach the ego's box within this time were the ego to keep its start
 #: speed: twice the closed loop's default, because a car closing in at 15 m/s from 40 m behind, which
 #: does not react, leaves a planner at 15 m/s no escape.

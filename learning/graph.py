@@ -86,7 +86,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-from stlkit.traffic.world import Dense, Road
+from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Dense, Road
 
 NODE_FEATURES = ("PosEgoFrameX", "PosEgoFrameY", "Velocity", "Lane")
 EGO_FEATURES = ("Acceleration", "Velocity", "YawRate", "DistLeftBound", "DistRightBound",
@@ -99,8 +99,6 @@ SENSOR_RANGE = 100.0  # [m] vehicles farther from the ego's centre are not in th
 NEIGHBOUR_RADIUS = 50.0  # [m] an edge needs its two centres strictly closer than this
 NEIGHBOURS = 3  # edges into each node, from its nearest neighbours
 SIGN_RANGE = 100.0  # [m] how far ahead a no-overtaking sign is seen
-EGO_LENGTH = 4.508  # [m] default ego size, that of the planner's vehicle
-EGO_WIDTH = 1.61  # [m]
 
 
 @dataclass(frozen=True)

@@ -18,16 +18,13 @@ from collections.abc import Iterator
 import numpy as np
 import torch
 
+from stlkit.learning.args import Args
 from stlkit.learning.critic import Critic
 from stlkit.learning.graph import Graph
 
-GAMMA = 0.99  # discount per 0.1 s step
-LAMBDA = 0.95  # GAE λ
-EPOCHS = 8  # passes over a rollout per update
-BATCH_SIZE = 32  # states per minibatch
-LEARNING_RATE = 5e-4
-WEIGHT_DECAY = 1e-3
-MAX_GRAD_NORM = 0.5  # gradient norm clip
+# The defaults are the trainer's (`stlkit.learning.args`), written once there.
+GAMMA, LAMBDA, EPOCHS, BATCH_SIZE = Args.gamma, Args.lam, Args.epochs, Args.batch_size
+LEARNING_RATE, WEIGHT_DECAY, MAX_GRAD_NORM = Args.lr, Args.weight_decay, Args.max_grad_norm
 
 
 def next_values(values: np.ndarray, last_value: np.ndarray | float, truncated: np.ndarray | None = None,

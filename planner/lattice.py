@@ -21,7 +21,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from stlkit.planner.frenet import evaluate, quartic_velocity_keeping, quintic
-from stlkit.traffic.world import Road
+from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Road
 
 #: Lateral and speed samples per sampling level.
 SAMPLES_PER_LEVEL = (3, 5, 9, 17)
@@ -39,8 +39,8 @@ class PlannerConfig:
     speed_range: float = 8.0  # [m/s] target speeds span at most current speed ± this
     lane_margin: float = 0.2  # [m] clearance between the ego's side and the lane bound at the outermost lateral target
     # Ego vehicle (defaults: the BMW 320i of the CommonRoad vehicle models).
-    length: float = 4.508  # [m]
-    width: float = 1.61  # [m]
+    length: float = EGO_LENGTH  # [m]
+    width: float = EGO_WIDTH  # [m]
     wheelbase: float = 2.579  # [m]
     # Kinematic limits checked by stlkit.planner.feasibility.
     a_max: float = 11.5  # [m/s²] acceleration and braking limit below the switching speed

@@ -28,15 +28,16 @@ import numpy as np
 
 from stlkit.planner.lattice import Candidates
 from stlkit.lang import syntax as s
-from stlkit.lang.compile import Env, Evaluator, samples
+from stlkit.lang import horizon
+from stlkit.lang.compile import Evaluator
 from stlkit.traffic.monitor import default_rule_names
 from stlkit.traffic.predicates import REGISTRY
-from stlkit.lang.program import RuleBook, RuleSet
+from stlkit.lang.program import RuleBook, RuleSet, judged_body
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.lang.registry import Trace
 from stlkit.traffic.rulebook import rank_scores
 from stlkit.traffic.traces import dense_signals, extents
-from stlkit.traffic.world import Dense, Road
+from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Dense, Road
 
 #: The ego signals a rule trace needs besides the box extents, which follow from the heading.
 EGO_SIGNALS = ("x", "y", "vx", "vy", "heading")
@@ -49,44 +50,13 @@ DEFAULT_RULE_WEIGHT = 10000.0
 
 
 def past_reach(f: s.Formula, rules: RuleSet, dt: float, overrides: Mapping[str, float] | None = None) -> float:
-    """How many samples before t the robustness of `f` at t depends on; math.inf when unbounded.
-
-    Defs are followed into their bodies. A future window G[a, b] moves its child's reach a samples
-    back towards t, so only the past operators H, O, S and P add to it.
-    """
-    env = Env(rules.names(REGISTRY, overrides), float(dt), {})  # for the compiler's own bounds → samples
-
-    def reach(node) -> float:
-        match node:
-            case s.Historically() | s.Once():
-                hi = samples(node, node.hi, env)
-                return math.inf if hi is None else hi + reach(node.child)
-            case s.Since():
-                hi = samples(node, node.hi, env)
-                return math.inf if hi is None else hi + max(reach(node.left), reach(node.right))
-            case s.Previous():
-                return 1 + reach(node.child)
-            case s.Always() | s.Eventually():
-                return max(0.0, reach(node.child) - samples(node, node.lo, env))
-            case s.Until():
-                return max(reach(node.left), max(0.0, reach(node.right) - samples(node, node.lo, env)))
-            case s.Next():
-                return max(0.0, reach(node.child) - 1)
-            case s.Call() if node.name in rules.defs:
-                return reach(rules.defs[node.name].body)
-            case s.Not() | s.Forall() | s.Exists():
-                return reach(node.child if isinstance(node, s.Not) else node.body)
-            case s.And() | s.Or() | s.Implies() | s.Iff():
-                return max(reach(node.left), reach(node.right))
-        return 0.0
-
-    return reach(f)
+    """How many samples before t the robustness of `f` at t depends on (`stlkit.lang.horizon`)."""
+    return horizon.past_reach(f, dt, rules.names(REGISTRY, overrides))
 
 
 def rule_body(rules: RuleSet, name: str) -> s.Formula:
     """The body of a rule G(body), judged at every sample; any other rule as it is."""
-    f = rules.rules[name].body
-    return f.child if isinstance(f, s.Always) and f.lo == 0 and f.hi == math.inf else f
+    return judged_body(rules.rules[name].body)
 
 
 def ego_signals(x, y, vx, vy, heading, length: float, width: float, rotated: bool = True) -> dict[str, np.ndarray]:
@@ -137,8 +107,8 @@ class RuleCost:
     weights: Mapping[str, float]
     reach: Mapping[str, int]  # rule → samples before t that its body at t looks back to
     rulebook: RuleBook | None = None
-    length: float = 4.508  # [m] ego
-    width: float = 1.61  # [m]
+    length: float = EGO_LENGTH  # [m] ego
+    width: float = EGO_WIDTH  # [m]
     rotated: bool = True  # every box is the one around the vehicle's rectangle turned by its heading
     radius: float | None = 150.0  # [m]
     aggregate: str = "worst"  # how a rule's violation sums up the horizon: "worst" sample or "mean"
@@ -146,7 +116,7 @@ class RuleCost:
     @staticmethod
     def compile(dt: float, rules: RuleSet | None = None, names: Sequence[str] | None = None,
                 weights: Mapping[str, float] | None = None, params: Mapping[str, float] | None = None,
-                rulebook: RuleBook | str | None = None, length: float = 4.508, width: float = 1.61,
+                rulebook: RuleBook | str | None = None, length: float = EGO_LENGTH, width: float = EGO_WIDTH,
                 rotated: bool = True, radius: float | None = 150.0, aggregate: str = "worst",
                 max_reach: float = 10.0) -> RuleCost:
         """Compile the bodies of `names` (default: the rules of the first rule book) for dt [s].

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from stlkit.traffic.rulefiles import builtin_params
 from stlkit.traffic.training import EgoStart, TrainingScenario
-from stlkit.traffic.world import Road, Scenario, Sign, Traffic
+from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Road, Scenario, Sign, Traffic
 
 LANE_WIDTH = 3.75  # [m]
 TRUCK_LENGTH = 22.0  # [m]
 TRUCK_WIDTH = 2.5  # [m]
 TRUCK_SPEED = 20.0  # [m/s]
-EGO_LENGTH, EGO_WIDTH = 4.508, 1.61  # [m], the planner's default ego
 
 
 def truck_and_sign(zone_ahead: float = 60.0, duration: float = 40.0, dt: float = 0.1,
@@ -39,7 +39,7 @@ def truck_and_sign(zone_ahead: float = 60.0, duration: float = 40.0, dt: float =
                                  x=truck["x"][None], y=truck["y"][None], vx=truck["vx"][None], vy=zeros, ax=zeros,
                                  ay=zeros, heading=zeros)
     ego_x = truck_x0 - TRUCK_LENGTH / 2 - EGO_LENGTH / 2  # [m] front level with the truck's rear
-    sign = ego_x + zone_ahead + 50.0  # the zone starts `detection_range` = 50 m before the sign
+    sign = ego_x + zone_ahead + builtin_params()["detection_range"]  # the zone starts that far before the sign
     scenario = Scenario(road.with_signs((Sign("no_overtaking", sign),)), traffic, {"format": "hand-built",
                                                                                   "name": "truck-and-sign"})
     ego = EgoStart(x=ego_x, y=1.5 * LANE_WIDTH, lane=1, speed=TRUCK_SPEED, length=EGO_LENGTH, width=EGO_WIDTH)

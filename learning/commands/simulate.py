@@ -159,7 +159,7 @@ def _scene(ax, env, lo: float, hi: float) -> None:
     for i, b in enumerate(road.bounds):
         outer = i in (0, len(road.bounds) - 1)
         ax.plot([lo, hi], [b, b], color="k", lw=1.2 if outer else 0.6, ls="-" if outer else (0, (6, 6)))
-    detection = next(iter(env.monitor.evaluators.values())).params.get("detection_range", 50.0)
+    detection = next(iter(env.monitor.evaluators.values())).params["detection_range"]
     for start, end in no_overtaking_zones(road, detection):
         ax.axvspan(max(start, lo), min(end, hi), color="tab:orange", alpha=0.08, lw=0)
     for s in road.signs:

@@ -132,6 +132,12 @@ class RuleSet:
         return "\n".join(text) + "\n"
 
 
+def judged_body(f: s.Formula) -> s.Formula:
+    """What a rule is judged by at every sample: the body of G(body); any other rule as it is
+    (judged at its first sample)."""
+    return f.child if isinstance(f, s.Always) and f.lo == 0 and f.hi == math.inf else f
+
+
 def _read(path: str) -> str:
     try:
         return Path(path).read_text(encoding="utf-8")

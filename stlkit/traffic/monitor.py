@@ -26,7 +26,7 @@ import numpy as np
 from stlkit.lang import syntax as s
 from stlkit.lang.compile import OBSERVED, SATISFIED, VIOLATED, compile_open
 from stlkit.errors import UsageError
-from stlkit.lang.program import RuleSet
+from stlkit.lang.program import RuleSet, judged_body
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.recordings import frame0
 from stlkit.lang.semantics import suggest
@@ -81,10 +81,6 @@ class CompiledRule:
     quantifier: s.Forall | s.Exists | None
     per_vehicle: Callable | None  # body of the outer quantifier, one axis per vehicle
     atoms: list[tuple[s.Formula, Callable, tuple[Callable, Callable] | None]]  # (atom, value, sides)
-
-
-def _outer_body(f: s.Formula) -> s.Formula:
-    return f.child if isinstance(f, s.Always) and f.lo == 0 and f.hi == math.inf else f
 
 
 def atoms(f: s.Formula) -> list[s.Formula]:
@@ -156,7 +152,7 @@ def compile_rules(rules: RuleSet, names: Sequence[str], dt: float, params: Mappi
         return compile_open(f, dt, variables, registry=registry, params=values, defs=rules.defs)
 
     for name in names:
-        body = _outer_body(rules.rules[name].body)
+        body = judged_body(rules.rules[name].body)
         main = rules.compile(name, dt, overrides=params, part=body, end=OBSERVED if finite == "weak" else VIOLATED)
         hopeful = rules.compile(name, dt, overrides=params, part=body, end=SATISFIED) if finite == "weak" else None
         quantifier = body if isinstance(body, (s.Forall, s.Exists)) else None

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from stlkit.lang.registry import VEHICLE, Registry, SignalSpec
+from stlkit.traffic.rulefiles import builtin_params
 from stlkit.traffic.traces import SIGNALS
 from stlkit.lang.units import DIMENSIONLESS
 from stlkit.traffic.world import Road
@@ -27,6 +28,12 @@ ACCELERATION = 10.5  # [m/s²]
 ANGLE = np.pi  # [rad]
 
 REGISTRY = Registry(closed=True)
+
+
+def defaults(*names: str) -> dict[str, float]:
+    """The params a predicate reads, with their values in the built-in rule files as defaults."""
+    values = builtin_params()
+    return {name: values[name] for name in names}
 
 
 def predicate(*kinds, **options):
@@ -145,7 +152,7 @@ def in_front_of(ctx, a, b):
     return scaled(rear(b) - front(a), LONGITUDINAL)
 
 
-@predicate(VEHICLE, VEHICLE, params={"a_min": -10.5, "t_react": 0.4})
+@predicate(VEHICLE, VEHICLE, params=defaults("a_min", "t_react"))
 def keeps_safe_distance_prec(ctx, a, b):
     """a keeps a safe distance behind b: rear(b) - front(a) - d_safe, with
     d_safe = v_a²/(2|a_min|) - v_b²/(2|a_min|) + v_a t_react. [longitudinal]"""
@@ -171,7 +178,7 @@ def left_of(ctx, a, b):
     return np.minimum(side, overlap)
 
 
-@predicate(VEHICLE, params={"detection_range": 50.0})
+@predicate(VEHICLE, params=defaults("detection_range"))
 def no_overtaking_sign(ctx, a):
     """a is in a no-overtaking zone: from detection_range before a `no_overtaking` sign to the next
     `no_overtaking_end` sign or the end of the road; min(x - start, end - x). [longitudinal]"""
@@ -201,47 +208,47 @@ def drives_faster(ctx, a, b):
     return scaled(a.vx - b.vx, SPEED)
 
 
-@predicate(VEHICLE, VEHICLE)
+@predicate(VEHICLE, VEHICLE, params=defaults("dv_slightly"))
 def drives_with_slightly_higher_speed(ctx, a, b):
-    """a is faster than b by at most 5.55 m/s (20 km/h). [speed]"""
+    """a is faster than b by at most dv_slightly (5.55 m/s, 20 km/h). [speed]"""
     dv = a.vx - b.vx
-    return scaled(np.minimum(dv, 5.55 - dv), SPEED)
+    return scaled(np.minimum(dv, ctx.params["dv_slightly"] - dv), SPEED)
 
 
-@predicate(VEHICLE)
+@predicate(VEHICLE, params=defaults("v_congestion"))
 def has_congestion_velocity(ctx, a):
-    """v_a below 2.78 m/s (10 km/h). [speed]"""
-    return scaled(2.78 - a.vx, SPEED)
+    """v_a below v_congestion (2.78 m/s, 10 km/h). [speed]"""
+    return scaled(ctx.params["v_congestion"] - a.vx, SPEED)
 
 
-@predicate(VEHICLE)
+@predicate(VEHICLE, params=defaults("v_slow_moving"))
 def has_slow_moving_velocity(ctx, a):
-    """v_a below 8.33 m/s (30 km/h). [speed]"""
-    return scaled(8.33 - a.vx, SPEED)
+    """v_a below v_slow_moving (8.33 m/s, 30 km/h). [speed]"""
+    return scaled(ctx.params["v_slow_moving"] - a.vx, SPEED)
 
 
-@predicate(VEHICLE)
+@predicate(VEHICLE, params=defaults("v_queue"))
 def has_queue_velocity(ctx, a):
-    """v_a below 16.67 m/s (60 km/h). [speed]"""
-    return scaled(16.67 - a.vx, SPEED)
+    """v_a below v_queue (16.67 m/s, 60 km/h). [speed]"""
+    return scaled(ctx.params["v_queue"] - a.vx, SPEED)
 
 
 # --------------------------------------------------------------------------- acceleration
 
 
-@predicate(VEHICLE, params={"a_abrupt": -2.0})
+@predicate(VEHICLE, params=defaults("a_abrupt"))
 def brakes_abruptly(ctx, a):
     """a decelerates harder than |a_abrupt|: a_abrupt - a_a. [acceleration]"""
     return scaled(ctx.params["a_abrupt"] - a.ax, ACCELERATION)
 
 
-@predicate(VEHICLE, VEHICLE, params={"a_abrupt": -2.0})
+@predicate(VEHICLE, VEHICLE, params=defaults("a_abrupt"))
 def brakes_abruptly_relative(ctx, a, b):
     """a decelerates harder than b by more than |a_abrupt|: a_abrupt - (a_a - a_b). [acceleration]"""
     return scaled(ctx.params["a_abrupt"] - (a.ax - b.ax), ACCELERATION)
 
 
-@predicate(VEHICLE, params={"speed_limit": 36.11})
+@predicate(VEHICLE, params=defaults("speed_limit"))
 def keeps_speed_limit(ctx, a):
     """v_a at most the speed limit (param speed_limit, default 130 km/h). [speed]"""
     return scaled(ctx.params["speed_limit"] - a.vx, SPEED)

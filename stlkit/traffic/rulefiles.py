@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import cache
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -9,7 +10,7 @@ from stlkit.lang import program
 from stlkit.lang.program import RuleSet
 from stlkit.lang.registry import Registry
 
-__all__ = ["load_rules", "builtin_rules_dir"]
+__all__ = ["load_rules", "builtin_rules_dir", "builtin_params"]
 
 
 def builtin_rules_dir() -> Path:
@@ -17,6 +18,21 @@ def builtin_rules_dir() -> Path:
     from importlib.resources import files
 
     return Path(str(files("stlkit.rules")))
+
+
+@cache
+def builtin_params() -> dict[str, float]:
+    """Every param of the built-in rule files in SI units: the one place the rules' numbers are
+    written. The predicates take their defaults from here, the generator its traffic speeds."""
+    from stlkit.lang import syntax as s
+    from stlkit.lang.parser import parse_declarations
+
+    out = {}
+    for path in sorted(builtin_rules_dir().glob("*.stl")):
+        for decl in parse_declarations(path.read_text(encoding="utf-8"), file=str(path)):
+            if isinstance(decl, s.Param):
+                out[decl.name] = decl.si
+    return out
 
 
 def load_rules(path: str | Path | Sequence[str | Path] | None = None, registry: Registry | None = None,

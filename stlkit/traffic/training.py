@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stlkit.errors import TraceError, UsageError
-from stlkit.traffic.world import CHANNELS, Scenario, Sign, Traffic
+from stlkit.traffic.world import CHANNELS, EGO_LENGTH, EGO_WIDTH, Scenario, Sign, Traffic
 
 WINDOW = 40.0  # [s] length of a training scenario
 EGO_SPEED = 15.0  # [m/s] the ego's speed at the start
@@ -48,7 +48,7 @@ class TrainingScenario:
 
 
 def cut_scenarios(scenario: Scenario, count: int, seed: int = 0, *, duration: float = WINDOW,
-                  ego_length: float = 4.5, ego_width: float = 1.8) -> list[TrainingScenario]:
+                  ego_length: float = EGO_LENGTH, ego_width: float = EGO_WIDTH) -> list[TrainingScenario]:
     """`count` training scenarios from one recording's Scenario (one driving direction)."""
     if not (isinstance(count, int) and count >= 0):
         raise UsageError(f"count must be a non-negative integer, got {count!r}")
@@ -58,7 +58,7 @@ def cut_scenarios(scenario: Scenario, count: int, seed: int = 0, *, duration: fl
 
 
 def cut_scenario(scenario: Scenario, rng: np.random.Generator, *, duration: float = WINDOW,
-                 ego_length: float = 4.5, ego_width: float = 1.8) -> TrainingScenario:
+                 ego_length: float = EGO_LENGTH, ego_width: float = EGO_WIDTH) -> TrainingScenario:
     """One training scenario: a random window of `duration` [s] and a random free ego start in it.
 
     Raises TraceError when the recording is shorter than the window or the road is too short for

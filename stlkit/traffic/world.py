@@ -19,6 +19,10 @@ import numpy as np
 
 SIGN_KINDS = ("no_overtaking", "no_overtaking_end")
 
+#: The ego vehicle that the planner drives and that the experiments add to recorded traffic:
+#: length × width [m] (CommonRoad's vehicle type 2, a BMW 320i, as in the paper).
+EGO_LENGTH, EGO_WIDTH = 4.508, 1.61
+
 #: The per-row kinematic channels of `Traffic`, in road-frame units.
 CHANNELS = ("x", "y", "vx", "vy", "ax", "ay", "heading")
 

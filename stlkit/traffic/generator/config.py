@@ -6,10 +6,12 @@ import math
 from dataclasses import asdict, dataclass
 
 from stlkit.errors import UsageError
+from stlkit.traffic.rulefiles import builtin_params
 
-#: Speeds [m/s] below which a left lane counts as a queue, slow-moving traffic and congestion
-#: (the thresholds of the interstate rules); useful values for `congested_left`.
-QUEUE_SPEED, SLOW_MOVING_SPEED, CONGESTION_SPEED = 16.67, 8.33, 2.78
+#: Speeds [m/s] below which a left lane counts as a queue, slow-moving traffic and congestion:
+#: the thresholds of the interstate rules, read from the rule files; useful values for `congested_left`.
+_RULES = builtin_params()
+QUEUE_SPEED, SLOW_MOVING_SPEED, CONGESTION_SPEED = _RULES["v_queue"], _RULES["v_slow_moving"], _RULES["v_congestion"]
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,47 @@
+"""How far into the past a formula looks: the samples before t that its robustness at t reads.
+
+A planner evaluating candidates needs only that much executed history; a monitor needs to keep
+only that much state. Defs are followed into their bodies. A future window G[a, b] moves its
+child's reach a samples back towards t, so only the past operators H, O, S and P add to it.
+"""
+
+from __future__ import annotations
+
+import math
+
+from stlkit.lang import syntax as s
+from stlkit.lang.compile import Env, samples
+from stlkit.lang.semantics import Names
+
+__all__ = ["past_reach"]
+
+
+def past_reach(f: s.Formula, dt: float, names: Names) -> float:
+    """How many samples before t the robustness of `f` at t depends on; math.inf when unbounded."""
+    env = Env(names, float(dt), {})  # the compiler's own conversion of bounds into samples
+
+    def reach(node) -> float:
+        match node:
+            case s.Historically() | s.Once():
+                hi = samples(node, node.hi, env)
+                return math.inf if hi is None else hi + reach(node.child)
+            case s.Since():
+                hi = samples(node, node.hi, env)
+                return math.inf if hi is None else hi + max(reach(node.left), reach(node.right))
+            case s.Previous():
+                return 1 + reach(node.child)
+            case s.Always() | s.Eventually():
+                return max(0.0, reach(node.child) - samples(node, node.lo, env))
+            case s.Until():
+                return max(reach(node.left), max(0.0, reach(node.right) - samples(node, node.lo, env)))
+            case s.Next():
+                return max(0.0, reach(node.child) - 1)
+            case s.Call() if node.name in names.defs:
+                return reach(names.defs[node.name].body)
+            case s.Not() | s.Forall() | s.Exists():
+                return reach(node.child if isinstance(node, s.Not) else node.body)
+            case s.And() | s.Or() | s.Implies() | s.Iff():
+                return max(reach(node.left), reach(node.right))
+        return 0.0
+
+    return reach(f)
