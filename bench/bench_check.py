@@ -14,9 +14,8 @@ import argparse
 import os
 import platform
 import resource
-import time
-
 import tempfile
+import time
 from pathlib import Path
 
 from stlkit.traffic.generator import GeneratorConfig, generate_recording

@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from stlkit.errors import DataError
 from stlkit.learning.critic import Critic
 from stlkit.learning.graph import EDGE_FEATURES, EGO_FEATURES, NODE_FEATURES
-from stlkit.errors import DataError
 
 FORMAT = 1  # bump whenever the content below changes meaning
 KIND = "stlkit-critic"

@@ -17,15 +17,14 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from stlkit.lang.program import RuleBook
 from stlkit.planner.plan import Planner
 from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
 from stlkit.traffic.monitor import check
-from stlkit.lang.program import RuleBook
-from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.rulebook import compare, rank_scores
+from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.training import TrainingScenario
-from stlkit.traffic.traces import extents
-from stlkit.traffic.world import Road
+from stlkit.traffic.world import Road, extents
 
 RULES = ("R_G1", "R_I6", "R_I2")
 CONFIDENCE = 0.95

@@ -90,7 +90,8 @@ def training_traffic(train) -> list:
 
 def train_phases(config: ExperimentConfig, train, log: Callable[[str], None] = print) -> dict[str, dict]:
     """One critic per rule on the training windows' traffic; a finished phase is not run again."""
-    from stlkit.learning.train import Args, train as run_phase
+    from stlkit.learning.train import Args
+    from stlkit.learning.train import train as run_phase
 
     traffic = training_traffic(train)
     out = {}

@@ -34,8 +34,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from stlkit.planner.sim import EnvConfig, resample, setup_episode
 from stlkit.errors import TraceError, UsageError
+from stlkit.planner.sim import EnvConfig, resample, setup_episode
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.training import SIGN_RANGE, TrainingScenario, cut
 from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Scenario, Sign

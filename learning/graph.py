@@ -86,7 +86,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Dense, Road
+from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Dense, Road, rotated_extents
 
 NODE_FEATURES = ("PosEgoFrameX", "PosEgoFrameY", "Velocity", "Lane")
 EGO_FEATURES = ("Acceleration", "Velocity", "YawRate", "DistLeftBound", "DistRightBound",
@@ -228,20 +228,6 @@ def _signed_log(g: np.ndarray) -> np.ndarray:
     return np.sign(g) * np.log1p(np.abs(g))
 
 
-def _box_half_extents(length, width, cos, sin):
-    """Half sizes along road x and y of the bounding box of a rectangle rotated by its heading."""
-    cos, sin = np.abs(cos), np.abs(sin)
-    return 0.5 * (length * cos + width * sin), 0.5 * (length * sin + width * cos)
-
-
-def _occupied_lanes(road: Road, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First and last lane whose open interval the y extent (lo, hi) overlaps; first > last when none."""
-    b = road.bounds
-    first = np.maximum(np.searchsorted(b, lo, side="right") - 1, 0)
-    last = np.minimum(np.searchsorted(b, hi, side="left") - 1, road.num_lanes - 1)
-    return first, last
-
-
 def no_overtaking_distance(road: Road, x: np.ndarray) -> np.ndarray:
     """NonOvertakingTSRelative before normalisation, d [m] in [-100, 100], for ego positions x (B,).
 
@@ -371,8 +357,8 @@ def build_graph(s: StateBatch, hops: int | None = None) -> Graph:
     cos = np.where(moving, vx / np.where(moving, speed, 1.0), 1.0)
     sin = np.where(moving, vy / np.where(moving, speed, 1.0), 0.0)
     cos[:, 0], sin[:, 0] = np.cos(s.heading), np.sin(s.heading)
-    hx, hy = _box_half_extents(cat(s.ego_length, s.other_length), cat(s.ego_width, s.other_width), cos, sin)
-    first, last = _occupied_lanes(s.road, py - hy, py + hy)  # (B, K)
+    hx, hy = rotated_extents(cat(s.ego_length, s.other_length), cat(s.ego_width, s.other_width), cos, sin)
+    first, last = s.road.occupied_lanes(py - hy, py + hy)  # (B, K)
     c, sn = np.cos(s.heading)[:, None], np.sin(s.heading)[:, None]  # (B, 1)
     table = np.stack([c * dx + sn * dy, -sn * dx + c * dy,  # [m] ego-frame position
                       c * vx + sn * vy, -sn * vx + c * vy,  # [m/s] ego-frame velocity

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlkit.planner.rules_cost import RuleCost, ego_signals
 from stlkit.lang.registry import Trace
+from stlkit.planner.rules_cost import RuleCost, ego_signals
 from stlkit.traffic.traces import dense_signals
 from stlkit.traffic.world import Dense, Road
 

@@ -33,6 +33,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
+from stlkit.errors import DataError, UsageError
 from stlkit.learning.agent import POINTS, CriticCost
 from stlkit.learning.args import Args
 from stlkit.learning.checkpoint import load_checkpoint, restore, rng_state, save_checkpoint, set_rng_state
@@ -43,9 +44,7 @@ from stlkit.learning.td import explained_variance, fit_value, gae, make_optimize
 from stlkit.planner.lattice import PlannerConfig
 from stlkit.planner.plan import baseline
 from stlkit.planner.sim import EnvConfig, ReplayEnv
-from stlkit.errors import DataError, UsageError
 from stlkit.traffic.rulefiles import load_rules
-
 
 METRICS = ("step", "explained_variance", "episode_reward_mean", "value_loss", "steps_per_second")
 #: Options that may differ when a run is resumed: they do not change what it computes.

@@ -6,8 +6,21 @@ gymnasium).
 """
 
 from stlkit.planner.collision import Collisions, Obstacles
-from stlkit.planner.cost import (DEFAULT_WEIGHTS, Acceleration, CallableTerm, CostTerm, GoalProgress, Heading, Jerk,
-                          LaneCentreOffset, Selection, SpeedDeviation, select, standard_terms, value_term)
+from stlkit.planner.cost import (
+                          DEFAULT_WEIGHTS,
+                          Acceleration,
+                          CallableTerm,
+                          CostTerm,
+                          GoalProgress,
+                          Heading,
+                          Jerk,
+                          LaneCentreOffset,
+                          Selection,
+                          SpeedDeviation,
+                          select,
+                          standard_terms,
+                          value_term,
+)
 from stlkit.planner.feasibility import CONSTRAINTS, Feasibility
 from stlkit.planner.lattice import Candidates, FrenetState, PlannerConfig, brake_in_lane, sample
 from stlkit.planner.plan import Plan, Planner, Situation, baseline

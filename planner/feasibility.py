@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stlkit.planner.lattice import Candidates, PlannerConfig
-from stlkit.traffic.world import Road
+from stlkit.traffic.world import Road, extents
 
 #: Constraint names, in the order they are checked and reported.
 CONSTRAINTS = ("speed", "acceleration", "curvature", "yaw_rate", "curvature_rate", "road")
@@ -63,7 +63,7 @@ def check(c: Candidates, road: Road, config: PlannerConfig = PlannerConfig()) ->
     """Test every constraint at every sample of every candidate."""
     v, a, kappa = c.v, c.a, c.curvature
     # Lateral half-extent of the ego's rotated box.
-    half_y = 0.5 * config.length * np.abs(np.sin(c.heading)) + 0.5 * config.width * np.abs(np.cos(c.heading))
+    _, half_y = extents(config.length, config.width, c.heading)
     lo, hi = road.bounds[0], road.bounds[-1]
     broken = {
         "speed": v < -_TOL,

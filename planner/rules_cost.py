@@ -20,24 +20,23 @@ highD (whose boxes are recorded axis-aligned; `rotated=False` judges all boxes t
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from typing import Mapping, Sequence
 
 import numpy as np
 
-from stlkit.planner.lattice import Candidates
-from stlkit.lang import syntax as s
 from stlkit.lang import horizon
+from stlkit.lang import syntax as s
 from stlkit.lang.compile import Evaluator
+from stlkit.lang.program import RuleBook, RuleSet, judged_body
+from stlkit.lang.registry import Trace
+from stlkit.planner.lattice import Candidates
 from stlkit.traffic.monitor import default_rule_names
 from stlkit.traffic.predicates import REGISTRY
-from stlkit.lang.program import RuleBook, RuleSet, judged_body
-from stlkit.traffic.rulefiles import load_rules
-from stlkit.lang.registry import Trace
 from stlkit.traffic.rulebook import rank_scores
-from stlkit.traffic.traces import dense_signals, extents
-from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Dense, Road
+from stlkit.traffic.rulefiles import load_rules
+from stlkit.traffic.traces import dense_signals
+from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Dense, Road, extents
 
 #: The ego signals a rule trace needs besides the box extents, which follow from the heading.
 EGO_SIGNALS = ("x", "y", "vx", "vy", "heading")

@@ -26,13 +26,13 @@ from typing import Any, Callable, Sequence, Union
 import gymnasium
 import numpy as np
 
+from stlkit.lang.program import RuleSet
 from stlkit.planner.collision import overlap
 from stlkit.planner.lattice import Candidates, FrenetState
 from stlkit.planner.plan import Plan, Planner, Situation, baseline
 from stlkit.planner.rules_cost import EGO_SIGNALS, RuleCost
-from stlkit.lang.program import RuleSet
 from stlkit.traffic.training import TrainingScenario, cut_scenario
-from stlkit.traffic.world import CHANNELS, Dense, Road, Scenario, Traffic
+from stlkit.traffic.world import CHANNELS, Dense, Road, Scenario, Traffic, extents
 
 #: The ego's executed channels: the Traffic channels and the path's planar quantities.
 EGO_CHANNELS = CHANNELS + ("v", "a", "yaw_rate", "curvature")
@@ -403,7 +403,7 @@ class ReplayEnv(gymnasium.Env):
         hit = overlap(new["x"][None], new["y"][None], new["heading"][None], pc.length, pc.width,
                       np.where(present, d.x, 1e9), np.where(present, d.y, 1e9), np.nan_to_num(d.heading),
                       d.length[:, None], d.width[:, None]) & present  # (N, m)
-        half_y = 0.5 * pc.length * np.abs(np.sin(new["heading"])) + 0.5 * pc.width * np.abs(np.cos(new["heading"]))
+        _, half_y = extents(pc.length, pc.width, new["heading"])
         road = self.scenario.road
         off = (new["y"] - half_y < road.bounds[0] - 1e-6) | (new["y"] + half_y > road.bounds[-1] + 1e-6)
         return hit.any(axis=0), off, new["x"] >= self.setup.goal_x

@@ -7,9 +7,17 @@ torch nor matplotlib.
 
 __version__ = "0.2.0"
 
+from stlkit.errors import (
+    DataError,
+    RuleBookError,
+    StlError,
+    StlNameError,
+    StlSyntaxError,
+    StlTypeError,
+    TraceError,
+    UsageError,
+)
 from stlkit.lang.compile import Evaluator, compile_formula, robustness
-from stlkit.errors import (DataError, RuleBookError, StlError, StlNameError, StlSyntaxError, StlTypeError,
-                           TraceError, UsageError)
 from stlkit.lang.parser import parse_declarations, parse_formula
 from stlkit.lang.registry import PredicateSpec, Registry, SignalSpec, Trace
 from stlkit.lang.syntax import unparse

@@ -11,8 +11,18 @@ traffic world (`stlkit.traffic.strategies`: scenarios) in one place. Needs hypot
 (`pip install 'stlkit[testing]'`).
 """
 
-from stlkit.lang.strategies import (FUNCTIONS, UNITS, atoms, expressions, formulas, intervals, numbers,
-                                    signal_arrays, traces, vehicle_traces)
+from stlkit.lang.strategies import (
+                                    FUNCTIONS,
+                                    UNITS,
+                                    atoms,
+                                    expressions,
+                                    formulas,
+                                    intervals,
+                                    numbers,
+                                    signal_arrays,
+                                    traces,
+                                    vehicle_traces,
+)
 from stlkit.traffic.strategies import scenario_of, scenarios
 
 __all__ = ["FUNCTIONS", "UNITS", "numbers", "expressions", "atoms", "intervals", "formulas", "signal_arrays",

@@ -73,9 +73,8 @@ def run(args) -> int:
     from concurrent.futures import ProcessPoolExecutor
 
     from stlkit.errors import UsageError
-    from stlkit.traffic.recordings import recording_files
-
     from stlkit.traffic.batch import check_file, make_options, merge, print_table, validate_rules
+    from stlkit.traffic.recordings import recording_files
     from stlkit.traffic.report import document, provenance, rows
 
     if args.jobs < 1:

@@ -27,8 +27,8 @@ def run(args) -> int:
     import numpy as np
     import pandas as pd
 
-    from stlkit.lang.compile import compile_formula
     from stlkit.errors import DataError, UsageError
+    from stlkit.lang.compile import compile_formula
     from stlkit.lang.registry import Registry
 
     if args.dt is not None and not (args.dt > 0 and math.isfinite(args.dt)):

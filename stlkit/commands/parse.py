@@ -10,8 +10,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from stlkit.traffic.rulefiles import load_rules
     from stlkit.lang.registry import Registry
+    from stlkit.traffic.rulefiles import load_rules
 
     rules = load_rules(args.path, registry=Registry() if args.core else None)
     print(rules.unparse(), end="")

@@ -19,9 +19,9 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from stlkit.errors import StlError, StlTypeError, TraceError
 from stlkit.lang import syntax as s
 from stlkit.lang import windows as w
-from stlkit.errors import StlError, StlTypeError, TraceError
 from stlkit.lang.functions import FUNCTIONS
 from stlkit.lang.registry import NUMBER, Context, Registry, Trace, shapes
 from stlkit.lang.semantics import EGO, Names, bound_value, check_formula

@@ -14,8 +14,8 @@ from typing import Any
 from lark import Lark, Token, Transformer, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
-from stlkit.lang import syntax as s
 from stlkit.errors import StlError, StlSyntaxError, StlTypeError
+from stlkit.lang import syntax as s
 from stlkit.lang.units import TIME, dim_of, to_si
 
 

@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
+from stlkit.errors import RuleBookError, StlError, StlNameError
 from stlkit.lang import syntax as s
 from stlkit.lang.compile import Evaluator, compile_formula
-from stlkit.errors import RuleBookError, StlError, StlNameError
 from stlkit.lang.parser import parse_declarations
 from stlkit.lang.registry import Registry
 from stlkit.lang.semantics import Names, check_recursion, def_errors, formula_errors, raise_all, suggest

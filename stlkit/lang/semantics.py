@@ -15,9 +15,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
+from stlkit.errors import StlError, StlErrors, StlNameError, StlTypeError
 from stlkit.lang import syntax as s
 from stlkit.lang import units as u
-from stlkit.errors import StlError, StlErrors, StlNameError, StlTypeError
 from stlkit.lang.functions import FUNCTIONS, result_unit
 from stlkit.lang.registry import NUMBER, VEHICLE, Registry
 

@@ -44,10 +44,9 @@ def make_options(files, **given) -> dict:
 
 def load(options: dict):
     """The rule set of the options, with their plugins, checked against the input's own columns."""
+    from stlkit.traffic.plugins import load_plugins
     from stlkit.traffic.predicates import REGISTRY
     from stlkit.traffic.rulefiles import load_rules
-
-    from stlkit.traffic.plugins import load_plugins
 
     registry = load_plugins(options["plugins"], REGISTRY)  # and the installed packages' entry points
     return load_rules(options["rules"] or None, registry=registry, signals=options["signals"])

@@ -23,13 +23,13 @@ from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from stlkit.errors import UsageError
 from stlkit.lang import syntax as s
 from stlkit.lang.compile import OBSERVED, SATISFIED, VIOLATED, compile_open
-from stlkit.errors import UsageError
 from stlkit.lang.program import RuleSet, judged_body
-from stlkit.traffic.rulefiles import load_rules
-from stlkit.traffic.recordings import frame0
 from stlkit.lang.semantics import suggest
+from stlkit.traffic.recordings import frame0
+from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.traces import EgoTrace, ego_trace
 from stlkit.traffic.world import Scenario
 

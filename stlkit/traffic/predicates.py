@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from stlkit.lang.registry import VEHICLE, Registry, SignalSpec
+from stlkit.lang.units import DIMENSIONLESS
 from stlkit.traffic.rulefiles import builtin_params
 from stlkit.traffic.traces import SIGNALS
-from stlkit.lang.units import DIMENSIONLESS
 from stlkit.traffic.world import Road
 
 # Scales [unit] of the four kinds of robustness; raw / scale is clipped to [-1, 1].
@@ -91,11 +91,10 @@ REGISTRY.add(SignalSpec("lane", DIMENSIONLESS, lane, (lane.__doc__ or "").strip(
 
 def occupied_span(v, road: Road) -> tuple[np.ndarray, np.ndarray]:
     """[lo, hi] [m]: the union of the lanes whose open interval the box of v overlaps."""
+    first, last = road.occupied_lanes(right(v), left(v))
+    top = road.num_lanes - 1  # off the road, the nearest lane: its distance says how far off
     b = road.bounds
-    last = road.num_lanes - 1
-    first_lane = np.clip(np.searchsorted(b, right(v), side="right") - 1, 0, last)
-    last_lane = np.clip(np.searchsorted(b, left(v), side="left") - 1, 0, last)
-    return b[first_lane], b[last_lane + 1]
+    return b[np.minimum(first, top)], b[np.maximum(last, 0) + 1]
 
 
 def dist_to_lanes(v, lo, hi) -> np.ndarray:

@@ -12,24 +12,12 @@ from typing import Callable, Mapping
 import numpy as np
 
 from stlkit.lang.registry import LazySignals, Trace
-from stlkit.traffic.world import CHANNELS, Cut, Dense, Scenario, Traffic
+from stlkit.traffic.world import CHANNELS, Cut, Dense, Scenario, Traffic, extents
 
 #: The signals every vehicle offers from the trace, with their units; `stlkit.traffic.predicates` derives
 #: the others (speed, front, rear, left, right, lane) from these.
 SIGNALS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s^2", "ay": "m/s^2", "heading": "rad",
            "length": "m", "width": "m", "hx": "m", "hy": "m"}
-
-
-def extents(length: np.ndarray, width: np.ndarray, heading: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """Half extents [m] along x and y of a vehicle's axis-aligned bounding box.
-
-    With no heading, the box is the recorded one (highD records axis-aligned boxes); with a
-    heading θ, it is the bounding box of the rectangle rotated by θ.
-    """
-    if heading is None:
-        return length / 2.0, width / 2.0
-    c, s = np.abs(np.cos(heading)), np.abs(np.sin(heading))
-    return length / 2.0 * c + width / 2.0 * s, length / 2.0 * s + width / 2.0 * c
 
 
 def vehicle_signals(channel: Callable[[str], np.ndarray], length: np.ndarray, width: np.ndarray,

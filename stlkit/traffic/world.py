@@ -27,6 +27,23 @@ EGO_LENGTH, EGO_WIDTH = 4.508, 1.61
 CHANNELS = ("x", "y", "vx", "vy", "ax", "ay", "heading")
 
 
+def extents(length, width, heading=None) -> tuple[np.ndarray, np.ndarray]:
+    """Half extents [m] along x and y of a vehicle's axis-aligned bounding box.
+
+    With no heading, the box is the recorded one (highD records axis-aligned boxes); with a
+    heading θ, it is the bounding box of the rectangle rotated by θ.
+    """
+    if heading is None:
+        return np.asarray(length) / 2.0, np.asarray(width) / 2.0
+    return rotated_extents(length, width, np.cos(heading), np.sin(heading))
+
+
+def rotated_extents(length, width, cos, sin) -> tuple[np.ndarray, np.ndarray]:
+    """Half extents [m] along x and y of the box around a rectangle whose heading has this cos, sin."""
+    c, s = np.abs(cos), np.abs(sin)
+    return 0.5 * (length * c + width * s), 0.5 * (length * s + width * c)
+
+
 @dataclass(frozen=True)
 class Sign:
     """A traffic sign beside the road at road-frame position `x` [m]."""
@@ -74,6 +91,14 @@ class Road:
         """Lane centre lines, shape (L,) [m]."""
         b = self.bounds
         return 0.5 * (b[:-1] + b[1:])
+
+    def occupied_lanes(self, right: np.ndarray, left: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First and last lane whose open interval the lateral extent (right, left) [m] overlaps;
+        first > last when it overlaps none (off the road)."""
+        b = self.bounds
+        first = np.maximum(np.searchsorted(b, right, side="right") - 1, 0)
+        last = np.minimum(np.searchsorted(b, left, side="left") - 1, self.num_lanes - 1)
+        return first, last
 
     def lane_of(self, y: np.ndarray) -> np.ndarray:
         """Index of the lane that contains each y [m]; -1 right of the road, L left of it."""

@@ -7,11 +7,11 @@ import pandas as pd
 import pytest
 
 from stlkit.cli import main
+from stlkit.testing import scenario_of
 from stlkit.traffic.monitor import check
 from stlkit.traffic.plaincsv import write_plain
-from stlkit.traffic.rulefiles import builtin_rules_dir, load_rules
 from stlkit.traffic.report import COLUMNS, results_frame
-from stlkit.testing import scenario_of
+from stlkit.traffic.rulefiles import builtin_rules_dir, load_rules
 
 OWN = """
 param t_h = 1 s                # [s] time headway

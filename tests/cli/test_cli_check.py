@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from stlkit.cli import main
-from stlkit.traffic.plaincsv import write_plain
 from stlkit.testing import scenario_of
+from stlkit.traffic.plaincsv import write_plain
 
 
 @pytest.fixture

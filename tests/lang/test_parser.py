@@ -3,10 +3,11 @@
 import math
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from stlkit.lang import syntax as s
 from stlkit.errors import StlError, StlSyntaxError
+from stlkit.lang import syntax as s
 from stlkit.lang.parser import parse, parse_declarations, parse_formula
 from stlkit.testing import formulas
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from stlkit.lang.compile import compile_formula
 from stlkit.errors import RuleBookError, StlNameError, StlTypeError
+from stlkit.lang.compile import compile_formula
 from stlkit.lang.program import load_rules
 from stlkit.lang.registry import Registry, Trace
 

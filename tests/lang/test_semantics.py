@@ -3,7 +3,8 @@
 import math
 
 import numpy as np
-from hypothesis import example, given, strategies as st
+from hypothesis import example, given
+from hypothesis import strategies as st
 
 from stlkit.lang import syntax as s
 from stlkit.lang.compile import compile_formula

@@ -1,7 +1,8 @@
 """The O(T) window algorithms against the definitions, sample by sample."""
 
 import numpy as np
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from stlkit.lang import windows as w
 

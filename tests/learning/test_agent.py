@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch
 
+from stlkit.errors import DataError
 from stlkit.learning.agent import CriticCost, load_critic_cost
 from stlkit.learning.checkpoint import save_checkpoint
 from stlkit.learning.critic import Critic, evaluate
@@ -13,7 +14,6 @@ from stlkit.learning.train import executed_states
 from stlkit.planner.lattice import PlannerConfig, sample
 from stlkit.planner.plan import baseline
 from stlkit.planner.sim import EnvConfig, ReplayEnv
-from stlkit.errors import DataError
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 
 

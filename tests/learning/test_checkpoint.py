@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
+from stlkit.errors import DataError
 from stlkit.learning import checkpoint as ckpt
 from stlkit.learning.checkpoint import load_checkpoint, load_critic, restore, rng_state, save_checkpoint, set_rng_state
 from stlkit.learning.critic import Critic
 from stlkit.learning.td import make_optimizer
-from stlkit.errors import DataError
 
 
 def trained() -> tuple[Critic, torch.optim.Optimizer]:

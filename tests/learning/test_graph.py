@@ -8,8 +8,15 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stlkit.learning.graph import (EDGE_FEATURES, EGO_FEATURES, NODE_FEATURES, Graph, StateBatch, build_graph,
-                            no_overtaking_distance)
+from stlkit.learning.graph import (
+    EDGE_FEATURES,
+    EGO_FEATURES,
+    NODE_FEATURES,
+    Graph,
+    StateBatch,
+    build_graph,
+    no_overtaking_distance,
+)
 from stlkit.traffic.world import Road, Sign, Traffic
 
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0, (Sign("no_overtaking", 260.0), Sign("no_overtaking_end", 600.0)))

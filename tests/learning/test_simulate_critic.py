@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
+from stlkit.cli import main
 from stlkit.learning.checkpoint import save_checkpoint
 from stlkit.learning.critic import Critic
-from stlkit.cli import main
-from stlkit.traffic.plaincsv import write_plain
 from stlkit.testing import scenario_of
+from stlkit.traffic.plaincsv import write_plain
 
 
 @pytest.fixture

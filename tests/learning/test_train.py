@@ -8,10 +8,10 @@ import pytest
 import torch
 
 import stlkit.learning.train as trainer
-from stlkit.learning.agent import load_critic_cost
-from stlkit.learning.train import METRICS, Args, read_metrics, train
 from stlkit.cli import main as stlkit
 from stlkit.errors import DataError, UsageError
+from stlkit.learning.agent import load_critic_cost
+from stlkit.learning.train import METRICS, Args, read_metrics, train
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.highd import write_recording
 

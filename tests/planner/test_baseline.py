@@ -9,8 +9,8 @@ from stlkit.planner import collision, feasibility
 from stlkit.planner.collision import Obstacles
 from stlkit.planner.lattice import PlannerConfig
 from stlkit.planner.plan import Planner, baseline
-from stlkit.planner.truck_and_sign import truck_and_sign
 from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
+from stlkit.planner.truck_and_sign import truck_and_sign
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.rulebook import compare
 

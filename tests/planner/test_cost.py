@@ -9,8 +9,19 @@ from hypothesis import strategies as st
 
 from stlkit.planner import collision, feasibility
 from stlkit.planner.collision import Obstacles
-from stlkit.planner.cost import (Acceleration, CallableTerm, GoalProgress, Heading, Jerk, LaneCentreOffset, SpeedDeviation,
-                          evaluate, select, standard_terms, value_term)
+from stlkit.planner.cost import (
+    Acceleration,
+    CallableTerm,
+    GoalProgress,
+    Heading,
+    Jerk,
+    LaneCentreOffset,
+    SpeedDeviation,
+    evaluate,
+    select,
+    standard_terms,
+    value_term,
+)
 from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
 from stlkit.traffic.world import Road
 

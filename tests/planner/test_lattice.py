@@ -5,8 +5,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stlkit.planner.lattice import (SAMPLES_PER_LEVEL, FrenetState, PlannerConfig, brake_in_lane, end_times,
-                             lateral_targets, planar_kinematics, sample, target_speeds)
+from stlkit.planner.lattice import (
+    SAMPLES_PER_LEVEL,
+    FrenetState,
+    PlannerConfig,
+    brake_in_lane,
+    end_times,
+    lateral_targets,
+    planar_kinematics,
+    sample,
+    target_speeds,
+)
 from stlkit.traffic.world import Road
 
 THREE_LANES = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0)

@@ -8,8 +8,8 @@ import pytest
 from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
 from stlkit.planner.rules_cost import RuleCost, past_reach, rule_body
 from stlkit.traffic.monitor import check
-from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.rulebook import rank_scores
+from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.world import Dense, Road, Scenario, Sign, Traffic
 
 CFG = PlannerConfig(level=0)

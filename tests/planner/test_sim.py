@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
+from stlkit.cli import main as stlkit
 from stlkit.planner.lattice import PlannerConfig
 from stlkit.planner.plan import Planner, baseline
-from stlkit.planner.truck_and_sign import truck_and_sign
 from stlkit.planner.sim import EnvConfig, Observation, ReplayEnv, is_clear, resample, rollout
-from stlkit.cli import main as stlkit
+from stlkit.planner.truck_and_sign import truck_and_sign
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.plaincsv import read_plain, write_plain
 from stlkit.traffic.world import Traffic

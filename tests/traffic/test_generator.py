@@ -9,7 +9,8 @@ import functools
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import Phase, given, settings, strategies as st
+from hypothesis import Phase, given, settings
+from hypothesis import strategies as st
 
 from stlkit.cli import main
 from stlkit.errors import UsageError

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from stlkit.errors import DataError, StlError
 from stlkit.traffic.highd import lay_out, read_recording, recording_tables, write_recording

@@ -9,14 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import stlkit
-from stlkit.traffic import plugins
 from stlkit.errors import StlError
+from stlkit.testing import scenario_of
+from stlkit.traffic import plugins
 from stlkit.traffic.monitor import check
 from stlkit.traffic.plugins import PluginError, load_plugins
 from stlkit.traffic.predicates import REGISTRY
 from stlkit.traffic.rulefiles import load_rules
-from stlkit.testing import scenario_of
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

@@ -3,14 +3,15 @@
 from dataclasses import replace
 
 import numpy as np
-from hypothesis import assume, given, strategies as st
+from hypothesis import assume, given
+from hypothesis import strategies as st
 
 from stlkit.lang.compile import compile_open
-from stlkit.traffic.monitor import check
 from stlkit.lang.parser import parse_formula
+from stlkit.testing import scenario_of, scenarios
+from stlkit.traffic.monitor import check
 from stlkit.traffic.predicates import REGISTRY
 from stlkit.traffic.rulefiles import load_rules
-from stlkit.testing import scenario_of, scenarios
 from stlkit.traffic.traces import ego_trace
 from stlkit.traffic.world import Road, Sign, Traffic
 

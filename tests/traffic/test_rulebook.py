@@ -2,11 +2,12 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from stlkit.lang.program import RuleBook
-from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.rulebook import best, compare, rank_scores, violation
+from stlkit.traffic.rulefiles import load_rules
 
 scores = st.lists(st.sampled_from([0.0, 0.1, 0.25, 1.0]), min_size=3, max_size=3).map(np.array)
 

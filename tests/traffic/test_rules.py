@@ -9,11 +9,10 @@ speed /69.44 m/s.
 import numpy as np
 import pytest
 
+from stlkit.testing import scenario_of
 from stlkit.traffic.monitor import check
 from stlkit.traffic.rulefiles import load_rules
-from stlkit.testing import scenario_of
-from stlkit.traffic.traces import extents
-from stlkit.traffic.world import Sign
+from stlkit.traffic.world import Sign, extents
 
 DT = 0.1
 RULES = load_rules()

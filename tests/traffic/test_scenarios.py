@@ -7,7 +7,8 @@ import functools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from stlkit.errors import TraceError, UsageError
 from stlkit.traffic.generator import GeneratorConfig, generate_recording

@@ -4,8 +4,7 @@
 `stlkit.traffic.highd.write_recording` writes them as the three highD files. See docs/generator.md.
 """
 
-from stlkit.traffic.generator.config import (CONGESTION_SPEED, QUEUE_SPEED, SLOW_MOVING_SPEED,
-                                     GeneratorConfig)
+from stlkit.traffic.generator.config import CONGESTION_SPEED, QUEUE_SPEED, SLOW_MOVING_SPEED, GeneratorConfig
 from stlkit.traffic.generator.recording import generate_recording, make_road
 
 __all__ = ["CONGESTION_SPEED", "QUEUE_SPEED", "SLOW_MOVING_SPEED", "GeneratorConfig", "generate_recording",
