@@ -16,6 +16,7 @@ from typing import Callable, Protocol, runtime_checkable
 import numpy as np
 
 from stlkit.planner.lattice import Candidates, PlannerConfig, brake_in_lane
+from stlkit.traffic import rulebook
 from stlkit.traffic.world import Road
 
 
@@ -215,11 +216,7 @@ def select(c: Candidates, terms: list[CostTerm], feasible: np.ndarray, colliding
         breakdown[name][idx] = v
     total[idx] = sum(parts.values()) if parts else 0.0
 
-    pool = np.arange(len(idx))  # positions in the valid sub-batch
-    if violations is not None:
-        v = _valid_violations(violations, pool_c, idx, B)  # (len(idx), K)
-        for k in range(v.shape[1]):  # rule-book ranks, highest priority first
-            col = v[pool, k]
-            pool = pool[col <= col.min() + tolerance]
-    best = int(idx[pool[np.argmin(total[idx[pool]])]])
-    return Selection(best, False, c.take(best), valid, total, breakdown, {n: float(v[best]) for n, v in breakdown.items()})
+    scores = None if violations is None else _valid_violations(violations, pool_c, idx, B)  # (len(idx), K)
+    chosen = int(idx[rulebook.best(scores, total[idx], tolerance)])
+    return Selection(chosen, False, c.take(chosen), valid, total, breakdown,
+                     {n: float(v[chosen]) for n, v in breakdown.items()})

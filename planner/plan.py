@@ -140,10 +140,7 @@ class Planner:
         else:
             rule_cost, scores, done = np.zeros(len(idx)), None, np.ones(len(idx), dtype=bool)
         total_v = np.where(done, base + rule_cost, np.inf)  # (V,)
-        if self.rulebook_mode:
-            pick = best(scores, total_v, self.tolerance, allowed=done)
-        else:
-            pick = int(np.argmin(total_v))
+        pick = best(scores if self.rulebook_mode else None, total_v, self.tolerance, allowed=done)
         chosen = int(idx[pick])
 
         B = len(c)

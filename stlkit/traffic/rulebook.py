@@ -34,12 +34,16 @@ def compare(a: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     return np.where(decided.any(axis=-1), out, 0.0).astype(int)
 
 
-def best(scores: np.ndarray, cost: np.ndarray | None = None, tol: float = 1e-9,
+def best(scores: np.ndarray | None, cost: np.ndarray | None = None, tol: float = 1e-9,
          allowed: np.ndarray | None = None) -> int:
-    """Index of the best of B candidates by rank scores (B, K), ties broken by `cost` (B,).
+    """Index of the best of B candidates by rank scores (B, K), ties broken by `cost` (B,): the one
+    selection by a rule book, for the planner and for comparing behaviours. With no scores, the
+    candidate of least cost.
 
     Vectorised: rank by rank, keep the candidates within `tol` of the smallest score.
     """
+    if scores is None:
+        scores = np.zeros((len(cost), 0))
     scores = np.asarray(scores, dtype=float)
     keep = np.ones(len(scores), dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool).copy()
     if not keep.any():
