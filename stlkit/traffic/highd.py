@@ -121,7 +121,7 @@ def lay_out(roads: Mapping[int, Road]) -> Layout:
     0.01 m, the precision it is written with, so that a reader finds exactly this layout.
     """
     if not roads:
-        raise ValueError("no road to lay out")
+        raise DataError("no road to lay out")
     b1 = (roads.get(1) or roads[2]).bounds  # (L1 + 1,) [m]
     b2 = (roads.get(2) or roads[1]).bounds
     upper = UPPER_EDGE + (b1 - b1[0])
@@ -494,7 +494,10 @@ def write_recording(scenarios: Sequence[Scenario], tracks_path: str | Path) -> N
     """
     paths = recording_paths(tracks_path)
     stem = paths.tracks.name[: -len("_tracks.csv")]
-    tables = recording_tables(scenarios, recording_id=int(stem) if stem.isdigit() else None)
+    try:
+        tables = recording_tables(scenarios, recording_id=int(stem) if stem.isdigit() else None)
+    except DataError as err:  # what cannot be written names the file it was meant for
+        raise err.located(file=str(paths.tracks)) from None
     paths.tracks.parent.mkdir(parents=True, exist_ok=True)
     for df, path in zip(tables[:3], (paths.tracks, paths.tracks_meta, paths.recording_meta)):
         out = df.copy()
@@ -508,20 +511,20 @@ def _ordered(scenarios: Sequence[Scenario]) -> list[Scenario]:
     """The scenarios by driving direction, after checking that they make one recording."""
     scenarios = list(scenarios)
     if not scenarios:
-        raise ValueError("no scenario to write")
+        raise DataError("no scenario to write")
     directions = [s.source.get("direction") for s in scenarios]
     if any(d not in (1, 2) for d in directions) or len(set(directions)) != len(directions):
-        raise ValueError(f"expected at most one scenario per driving direction 1 or 2 "
+        raise DataError(f"expected at most one scenario per driving direction 1 or 2 "
                          f"(source['direction']), got {directions}")
     dts = {s.traffic.dt for s in scenarios}
     fps = 1.0 / scenarios[0].traffic.dt
     if len(dts) > 1 or abs(fps - round(fps)) > 1e-6 * fps:
-        raise ValueError(f"highD needs one whole frame rate, got dt = {sorted(dts)} s")
+        raise DataError(f"highD needs one whole frame rate, got dt = {sorted(dts)} s")
     ids = np.concatenate([s.traffic.ids for s in scenarios])
     if len(np.unique(ids)) != len(ids) or (ids < 1).any():
-        raise ValueError("vehicle ids must be unique across the driving directions and start at 1")
+        raise DataError("vehicle ids must be unique across the driving directions and start at 1")
     if sum(s.traffic.count.sum() for s in scenarios) == 0:
-        raise ValueError("no vehicle has a sample to write")
+        raise DataError("no vehicle has a sample to write")
     return sorted(scenarios, key=lambda s: s.source["direction"])
 
 
@@ -565,7 +568,7 @@ def _file_columns(road: Road, t: Traffic, direction: int, layout: Layout,
     out = np.flatnonzero((yc < lo) | (yc > hi))
     if len(out):
         r = out[0]
-        raise ValueError(f"vehicle {c['id'][r]} at sample {c['frame'][r] - 1} lies outside every lane of driving "
+        raise DataError(f"vehicle {c['id'][r]} at sample {c['frame'][r] - 1} lies outside every lane of driving "
                          f"direction {direction} (road y = {t.y[r]:.2f} m)")
     return c
 

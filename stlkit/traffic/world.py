@@ -17,6 +17,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from stlkit.errors import DataError
+
 SIGN_KINDS = ("no_overtaking", "no_overtaking_end")
 
 #: The ego vehicle that the planner drives and that the experiments add to recorded traffic:
@@ -53,7 +55,7 @@ class Sign:
 
     def __post_init__(self) -> None:
         if self.kind not in SIGN_KINDS:
-            raise ValueError(f"unknown sign kind {self.kind!r}, expected one of {SIGN_KINDS}")
+            raise DataError(f"unknown sign kind {self.kind!r}, expected one of {SIGN_KINDS}")
 
 
 @dataclass(frozen=True)
@@ -73,9 +75,9 @@ class Road:
     def __post_init__(self) -> None:
         b = np.asarray(self.lane_bounds, dtype=float)
         if b.ndim != 1 or len(b) < 2 or not np.all(np.diff(b) > 0):
-            raise ValueError(f"lane bounds must be at least two strictly increasing values, got {self.lane_bounds}")
+            raise DataError(f"lane bounds must be at least two strictly increasing values, got {self.lane_bounds}")
         if not self.x_max > self.x_min:
-            raise ValueError(f"road section must have x_max > x_min, got [{self.x_min}, {self.x_max}]")
+            raise DataError(f"road section must have x_max > x_min, got [{self.x_min}, {self.x_max}]")
 
     @property
     def num_lanes(self) -> int:
@@ -250,7 +252,7 @@ class Traffic:
         span_ok = ((idx >= start[:, None]) & (idx < (start + count)[:, None])) == present
         if not span_ok.all():
             bad = int(np.flatnonzero(~span_ok.all(axis=1))[0])
-            raise ValueError(f"vehicle {ids[bad]} is present on samples that are not consecutive")
+            raise DataError(f"vehicle {ids[bad]} is present on samples that are not consecutive")
         offsets = np.concatenate([[0], np.cumsum(count)]).astype(np.int64)
         rows = {name: np.asarray(channels[name], dtype=float)[present] for name in CHANNELS}
         vclass = np.asarray(vehicle_class if vehicle_class is not None else ["Car"] * N, dtype=object)
