@@ -6,6 +6,9 @@ line with a caret under the offending column.
 
 from __future__ import annotations
 
+__all__ = ["StlError", "StlSyntaxError", "StlNameError", "StlTypeError", "RuleBookError", "TraceError",
+           "DataError", "UsageError", "StlErrors"]
+
 
 class StlError(ValueError):
     """Base of all stlkit input errors.

@@ -26,6 +26,9 @@ from stlkit.lang.functions import FUNCTIONS
 from stlkit.lang.registry import NUMBER, Context, Registry, Trace, shapes
 from stlkit.lang.semantics import EGO, Names, bound_value, check_formula
 
+__all__ = ["OBSERVED", "SATISFIED", "VIOLATED", "END", "Env", "samples", "Evaluator", "compile_formula",
+           "compile_open", "robustness"]
+
 Fn = Callable[[Context], np.ndarray]
 
 #: How a future operator whose window runs past the end of the trace is judged. OBSERVED (the

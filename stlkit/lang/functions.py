@@ -14,6 +14,8 @@ import numpy as np
 
 from stlkit.lang import units as u
 
+__all__ = ["Function", "FUNCTIONS", "result_unit"]
+
 
 @dataclass(frozen=True)
 class Function:

@@ -20,6 +20,8 @@ from stlkit.lang.parser import parse_declarations
 from stlkit.lang.registry import Registry
 from stlkit.lang.semantics import Names, check_recursion, def_errors, formula_errors, raise_all, suggest
 
+__all__ = ["RuleBook", "RuleSet", "judged_body", "load_rules"]
+
 
 @dataclass(frozen=True)
 class RuleBook:

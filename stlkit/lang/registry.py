@@ -24,6 +24,9 @@ import numpy as np
 
 from stlkit.errors import StlError, TraceError
 
+__all__ = ["VEHICLE", "NUMBER", "RegistryError", "PredicateSpec", "SignalSpec", "Registry", "LazySignals",
+           "shapes", "Trace", "View", "lift", "place", "Context"]
+
 VEHICLE, NUMBER = "vehicle", "number"
 
 

@@ -21,6 +21,9 @@ from stlkit.lang import units as u
 from stlkit.lang.functions import FUNCTIONS, result_unit
 from stlkit.lang.registry import NUMBER, VEHICLE, Registry
 
+__all__ = ["EGO", "suggest", "Names", "bound_value", "check_interval", "raise_all", "check_formula",
+           "formula_errors", "signature", "def_errors", "check_def", "check_recursion"]
+
 EGO = "ego"
 
 

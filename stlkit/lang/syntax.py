@@ -17,6 +17,11 @@ from typing import Union
 
 from stlkit.lang.units import to_si
 
+__all__ = ["Span", "Num", "Signal", "Func", "Neg", "BinOp", "Const", "Compare", "Var", "Call", "Not",
+           "Previous", "Next", "And", "Or", "Implies", "Iff", "Always", "Eventually", "Historically", "Once",
+           "Until", "Since", "Forall", "Exists", "WINDOWED", "BINARY", "Param", "Def", "Rule",
+           "RuleBookDecl", "Include", "number", "unparse_expr", "unparse", "unparse_decl"]
+
 
 @dataclass(frozen=True, slots=True)
 class Span:

@@ -17,6 +17,9 @@ from __future__ import annotations
 
 from fractions import Fraction
 
+__all__ = ["FREE", "UNKNOWN", "LENGTH", "TIME", "ANGLE", "SPEED", "ACCELERATION", "NONE", "UNITS", "to_si",
+           "DIMENSIONLESS", "dim_of", "describe", "unify", "multiply", "root"]
+
 Dim = tuple[Fraction, Fraction, Fraction]  # exponents of (length [m], time [s], angle [rad])
 
 FREE = "free"

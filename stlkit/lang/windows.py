@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["shift", "window_reduce", "future_min", "future_max", "past", "until", "since", "window_count"]
+
 
 def shift(a: np.ndarray, k: int, fill: float) -> np.ndarray:
     """out[..., t] = a[..., t + k], and `fill` where t + k falls outside [0, T-1]; k may be negative."""

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from stlkit.lang.program import RuleSet
 
+__all__ = ["with_signs", "make_options", "load", "validate_rules", "check_file", "recording_params", "merge",
+           "print_table"]
+
 
 def with_signs(scenario, zones):
     """The scenario with the given no-overtaking zones added to its road."""

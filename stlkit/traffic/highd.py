@@ -35,6 +35,11 @@ from stlkit.errors import DataError
 from stlkit.traffic.tables import read_table, require, vehicle_rows
 from stlkit.traffic.world import CHANNELS, Road, Scenario, Traffic
 
+__all__ = ["NEIGHBOURS", "KINEMATICS", "DERIVED_TRACKS", "TRACKS", "DERIVED_META", "TRACKS_META",
+           "RECORDING_META", "RECORDING_DEFAULTS", "DECIMALS", "UPPER_EDGE", "MEDIAN", "AGAINST", "Layout",
+           "lay_out", "RecordingPaths", "recording_paths", "read_recording", "RecordingTables",
+           "recording_tables", "write_recording"]
+
 # ---------------------------------------------------------------------------------------------
 # The published columns, in order, with their kinds.
 

@@ -33,6 +33,9 @@ from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.traces import EgoTrace, ego_trace
 from stlkit.traffic.world import Scenario
 
+__all__ = ["SATISFIED_", "VIOLATED_", "INCONCLUSIVE", "FINITE", "Verdict", "number", "CompiledRule", "atoms",
+           "is_scaled", "compile_rules", "check", "default_rule_names"]
+
 SATISFIED_, VIOLATED_, INCONCLUSIVE = "satisfied", "violated", "inconclusive"
 FINITE = ("weak", "strong")
 

@@ -20,6 +20,8 @@ from stlkit.errors import DataError
 from stlkit.traffic.tables import read_table, require, vehicle_rows
 from stlkit.traffic.world import CHANNELS, SIGN_KINDS, Road, Scenario, Sign, Traffic
 
+__all__ = ["COLUMNS", "SIDECAR_KEYS", "sidecar_path", "read_plain", "write_plain"]
+
 #: The columns, in order: sample index, vehicle id, road-frame kinematics
 #: ([m], [m/s], [m/s²], [rad]), then the vehicle's size [m] and class, the same on all its rows.
 #: Any further columns are the data's own (numbers, or empty for "not recorded"); rules read them

@@ -45,6 +45,8 @@ from typing import Any, Iterable, Sequence
 from stlkit.errors import StlError
 from stlkit.lang.registry import Registry
 
+__all__ = ["GROUP", "PluginError", "load_plugins"]
+
 #: The entry-point group installed packages register their Registry (or module) under.
 GROUP = "stlkit.traffic.predicates"
 

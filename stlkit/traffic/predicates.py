@@ -20,6 +20,13 @@ from stlkit.traffic.rulefiles import builtin_params
 from stlkit.traffic.traces import SIGNALS
 from stlkit.traffic.world import Road
 
+__all__ = ["LONGITUDINAL", "LATERAL", "SPEED", "ACCELERATION", "ANGLE", "REGISTRY", "defaults", "predicate",
+           "scaled", "front", "rear", "left", "right", "lane", "occupied_span", "dist_to_lanes",
+           "in_same_lane", "single_lane", "in_rightmost_lane", "in_front_of", "keeps_safe_distance_prec",
+           "cut_in", "left_of", "no_overtaking_sign", "no_overtaking_zones", "drives_faster",
+           "drives_with_slightly_higher_speed", "has_congestion_velocity", "has_slow_moving_velocity",
+           "has_queue_velocity", "brakes_abruptly", "brakes_abruptly_relative", "keeps_speed_limit"]
+
 # Scales [unit] of the four kinds of robustness; raw / scale is clipped to [-1, 1].
 LONGITUDINAL = 200.0  # [m]
 LATERAL = 20.0  # [m]

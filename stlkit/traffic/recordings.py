@@ -11,6 +11,8 @@ from pathlib import Path
 from stlkit.errors import DataError, UsageError
 from stlkit.traffic.world import Scenario
 
+__all__ = ["is_highd", "recording_files", "read_scenarios", "input_signals", "frame0"]
+
 
 def is_highd(path: Path) -> bool:
     return path.name.endswith("_tracks.csv")

@@ -14,6 +14,9 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from stlkit.lang.program import RuleSet
 
+__all__ = ["SCHEMA", "COLUMNS", "sha256", "provenance", "totals", "document", "rows", "results_frame",
+           "schema_path"]
+
 SCHEMA = "stlkit-check/1"
 
 #: The columns of `--format csv` and of `results_frame`, one row per recording × ego × rule.

@@ -11,6 +11,8 @@ import numpy as np
 
 from stlkit.lang.program import RuleBook
 
+__all__ = ["violation", "rank_scores", "compare", "best"]
+
 
 def violation(rho: np.ndarray) -> np.ndarray:
     return np.maximum(0.0, -np.asarray(rho, dtype=float))

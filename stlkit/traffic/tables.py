@@ -15,6 +15,8 @@ import pandas as pd
 
 from stlkit.errors import DataError
 
+__all__ = ["read_table", "require", "vehicle_rows"]
+
 _EXACT = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
 
 

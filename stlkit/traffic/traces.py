@@ -14,6 +14,9 @@ import numpy as np
 from stlkit.lang.registry import LazySignals, Trace
 from stlkit.traffic.world import CHANNELS, Cut, Dense, Scenario, Traffic, extents
 
+__all__ = ["SIGNALS", "vehicle_signals", "dense_signals", "first_row", "EgoTrace", "rotated_boxes",
+           "window_signals", "signal_names", "ego_trace"]
+
 #: The signals every vehicle offers from the trace, with their units; `stlkit.traffic.predicates` derives
 #: the others (speed, front, rear, left, right, lane) from these.
 SIGNALS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s^2", "ay": "m/s^2", "heading": "rad",

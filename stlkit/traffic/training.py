@@ -16,6 +16,9 @@ import numpy as np
 from stlkit.errors import TraceError, UsageError
 from stlkit.traffic.world import CHANNELS, EGO_LENGTH, EGO_WIDTH, Scenario, Sign, Traffic
 
+__all__ = ["WINDOW", "EGO_SPEED", "GOAL_DISTANCE", "SIGN_RANGE", "CLEARANCE", "ATTEMPTS", "EgoStart",
+           "TrainingScenario", "cut_scenarios", "cut_scenario", "free_start", "cut"]
+
 WINDOW = 40.0  # [s] length of a training scenario
 EGO_SPEED = 15.0  # [m/s] the ego's speed at the start
 GOAL_DISTANCE = (150.0, 350.0)  # [m] how far before its goal the ego starts

@@ -19,6 +19,9 @@ import numpy as np
 
 from stlkit.errors import DataError
 
+__all__ = ["SIGN_KINDS", "EGO_LENGTH", "EGO_WIDTH", "CHANNELS", "extents", "rotated_extents", "Sign", "Road",
+           "Dense", "Cut", "Traffic", "Scenario"]
+
 SIGN_KINDS = ("no_overtaking", "no_overtaking_end")
 
 #: The ego vehicle that the planner drives and that the experiments add to recorded traffic:
