@@ -44,7 +44,8 @@ class RuleSet:
     defs: dict[str, s.Def] = field(default_factory=dict)
     rules: dict[str, s.Rule] = field(default_factory=dict)
     rulebooks: dict[str, RuleBook] = field(default_factory=dict)
-    files: list[str] = field(default_factory=list)
+    files: list[str] = field(default_factory=list)  # as given, in the order read
+    resolved: set[Path] = field(default_factory=set, repr=False)  # the same files, to read each once
     origin: dict[str, str] = field(default_factory=dict)  # declaration name -> file it came from
     groups: list[list[str]] = field(default_factory=list)  # per path loaded: its rules and rule books
     registry: Registry = field(default_factory=Registry)  # what the rules were checked against
@@ -147,21 +148,23 @@ def _read(path: str) -> str:
         return ""
 
 
-def _load_file(path: Path, rs: RuleSet, stack: tuple[Path, ...]) -> None:
-    path = path.resolve()
+def _load_file(given: Path, rs: RuleSet, stack: tuple[Path, ...]) -> None:
+    """Read one file into `rs`; errors name it as it was given (includes: relative to their file)."""
+    path = given.resolve()
+    display = str(given)
     if path in stack:
         chain = " -> ".join(p.name for p in stack + (path,))
-        raise StlNameError(f"include cycle: {chain}", file=str(stack[-1]))
-    if str(path) in rs.files:
+        raise StlNameError(f"include cycle: {chain}", file=display)
+    if path in rs.resolved:
         return  # already included through another file
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise StlNameError("rule file not found", file=str(path)) from None
+        raise StlNameError("rule file not found", file=display) from None
     except (OSError, UnicodeDecodeError) as err:
-        raise StlNameError(f"cannot read rule file: {err}", file=str(path)) from None
-    rs.files.append(str(path))
-    display = str(path)
+        raise StlNameError(f"cannot read rule file: {err}", file=display) from None
+    rs.files.append(display)
+    rs.resolved.add(path)
     for decl in parse_declarations(text, file=display):
         def fail(message: str, node=decl, cls=StlNameError) -> StlError:
             span = node.span
@@ -169,7 +172,7 @@ def _load_file(path: Path, rs: RuleSet, stack: tuple[Path, ...]) -> None:
 
         match decl:
             case s.Include(target):
-                _load_file(path.parent / target, rs, stack + (path,))
+                _load_file(given.parent / target, rs, stack + (path,))
                 continue
             case s.Param(name, value):
                 table = rs.params
