@@ -35,7 +35,7 @@ from stlkit.errors import DataError
 from stlkit.traffic.tables import read_table, require, vehicle_rows
 from stlkit.traffic.world import CHANNELS, Road, Scenario, Traffic
 
-__all__ = ["NEIGHBOURS", "KINEMATICS", "DERIVED_TRACKS", "TRACKS", "DERIVED_META", "TRACKS_META",
+__all__ = ["NEIGHBOURS", "KINEMATICS", "DERIVED_TRACKS", "TRACKS", "DERIVED_META", "TRACKS_META", "META_SIGNALS",
            "RECORDING_META", "RECORDING_DEFAULTS", "DECIMALS", "UPPER_EDGE", "MEDIAN", "AGAINST", "Layout",
            "lay_out", "RecordingPaths", "recording_paths", "read_recording", "RecordingTables",
            "recording_tables", "write_recording"]
@@ -57,6 +57,8 @@ DERIVED_META = ("traveledDistance", "minXVelocity", "maxXVelocity", "meanXVeloci
 TRACKS_META = {"id": "int", "width": "float", "height": "float", "initialFrame": "int", "finalFrame": "int",
                "numFrames": "int", "class": "text", "drivingDirection": "int",
                **{c: "float" for c in DERIVED_META[:-1]}, "numLaneChanges": "int"}
+#: The tracksMeta columns that rules may read as signals of each vehicle (constant over its samples).
+META_SIGNALS = ("initialFrame", "finalFrame", "numFrames", "drivingDirection", *DERIVED_META)
 RECORDING_META = {"id": "int", "frameRate": "int", "locationId": "int", "speedLimit": "float", "month": "text",
                   "weekDay": "text", "startTime": "text", "duration": "float", "totalDrivenDistance": "float",
                   "totalDrivenTime": "float", "numVehicles": "int", "numCars": "int", "numTrucks": "int",
@@ -201,7 +203,8 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
         v = vm[vehicles]
         tracks = {k: c[k] for k in DERIVED_TRACKS}  # (R,) each, as recorded: rules read them as signals
         traffic = replace(_traffic(c, v, layout, d, 1.0 / meta["frameRate"]),
-                          columns={k: a.astype(float) for k, a in tracks.items()})
+                          columns={k: a.astype(float) for k, a in tracks.items()},
+                          vehicle_columns={k: v[k].to_numpy(dtype=float) for k in META_SIGNALS})
         sx, x_ref, sy, y_ref = layout.refs(d)
         highd = {"upper_markings": list(layout.upper), "lower_markings": list(layout.lower),
                  "x_range": list(layout.x_range), "x_ref": x_ref, "y_ref": y_ref, "directions": present,

@@ -50,14 +50,14 @@ def read_scenarios(path: str | Path) -> list[Scenario]:
 def input_signals(paths) -> list[str]:
     """The input's own columns that rules may read as signals, from the files' headers alone:
     highD's derived tracks columns, a plain CSV's columns beyond the required ones."""
-    from stlkit.traffic.highd import DERIVED_TRACKS
+    from stlkit.traffic.highd import DERIVED_TRACKS, META_SIGNALS
     from stlkit.traffic.plaincsv import COLUMNS
 
     found: list[str] = []
     for path in paths:
         path = Path(path)
         if is_highd(path):
-            names = list(DERIVED_TRACKS)
+            names = list(DERIVED_TRACKS) + list(META_SIGNALS)
         else:
             try:
                 with open(path, newline="") as f:

@@ -76,15 +76,17 @@ def rotated_boxes(scenario: Scenario) -> bool:
 
 def window_signals(traffic: Traffic, cut: Cut, rotated: bool) -> LazySignals:
     """The signals of the vehicles of a cut, channels and the input's own columns alike."""
-    columns = {name: (lambda a=a: cut.dense(a)) for name, a in traffic.columns.items()}
     ks = cut.vehicles
+    columns = {name: (lambda a=a: cut.dense(a)) for name, a in traffic.columns.items()}
+    columns.update({name: (lambda a=a: np.where(cut.present, a[ks][:, None], np.nan))
+                    for name, a in traffic.vehicle_columns.items()})
     return vehicle_signals(lambda name: cut.dense(getattr(traffic, name)), traffic.length[ks], traffic.width[ks],
                            cut.present, rotated, columns)
 
 
 def signal_names(traffic: Traffic) -> list[str]:
     """Every signal a trace of this traffic offers beyond the registry's: the input's own columns."""
-    return [name for name in traffic.columns if name not in SIGNALS]
+    return [name for name in list(traffic.columns) + list(traffic.vehicle_columns) if name not in SIGNALS]
 
 
 def ego_trace(scenario: Scenario, k: int) -> EgoTrace:

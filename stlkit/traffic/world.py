@@ -178,6 +178,9 @@ class Traffic:
     #: The input's own numeric columns that are not channels (highD's dhw, thw, ttc, ...), (R,) each,
     #: as recorded; rules read them as signals of each vehicle.
     columns: Mapping[str, np.ndarray] = field(default_factory=dict)
+    #: The input's own per-vehicle columns (highD's tracksMeta statistics), (N,) each, as recorded;
+    #: rules read them as signals that are constant over a vehicle's samples.
+    vehicle_columns: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def num_vehicles(self) -> int:

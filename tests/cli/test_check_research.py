@@ -219,3 +219,16 @@ def test_results_convert_to_a_data_frame():
     assert list(frame.columns) == list(COLUMNS) and len(frame) == 2 * 3
     bad = frame[frame["verdict"] == "violated"]
     assert list(bad[["ego", "rule", "culprit_vehicle"]].itertuples(index=False, name=None)) == [(1, "R_G1", 2)]
+
+
+def test_tracks_meta_columns_are_signals_constant_over_a_vehicle(capsys, highd, tmp_path):
+    rules = tmp_path / "meta.stl"
+    rules.write_text('rule LC "At most one lane change" (example):\n    G(numLaneChanges <= 1)\n')
+    code, out, _ = run(capsys, "check", highd, "--rules", rules, "--format", "json", "--trace")
+    meta = pd.read_csv(highd.with_name("01_tracksMeta.csv")).set_index("id")
+    results = json.loads(out)["results"]
+    assert len(results) == len(meta)
+    for r in results:
+        assert set(r["trace"]) == {1.0 - meta.loc[r["ego"], "numLaneChanges"]}
+        assert r["satisfied"] == (meta.loc[r["ego"], "numLaneChanges"] <= 1)
+    assert code == (1 if (meta["numLaneChanges"] > 1).any() else 0)
