@@ -221,6 +221,10 @@ _TERMINAL_TEXT = {"$END": "end of input", "NAME": "a name", "NUMBER": "a number"
                   "UNIT": "a unit (m, km, s, ms, m/s, km/h, m/s^2, deg, rad)"}
 
 
+#: Words of the language that no param, def, rule, signal or variable may be called.
+RESERVED = ("G", "F", "H", "O", "P", "X", "U", "S", "forall", "exists", "true", "false", "inf", "param", "def",
+            "rule", "rulebook", "include")
+
 _DECLARATION_KEYWORDS = {"PARAM", "DEF", "RULE", "RULEBOOK", "INCLUDE"}
 
 
@@ -249,6 +253,9 @@ def _syntax_error(err: UnexpectedInput, text: str, file: str | None, start: str)
         line, column = len(lines), len(lines[-1]) + 1
     if isinstance(err, UnexpectedEOF) or (isinstance(err, UnexpectedToken) and err.token.type == "$END"):
         message = f"the text ends too early; expected {_expected(set(err.expected), start)}"
+    elif isinstance(err, UnexpectedToken) and "NAME" in err.expected and str(err.token) in RESERVED:
+        message = f"{str(err.token)!r} is a reserved word and cannot be a name; the reserved words are " \
+                  f"{' '.join(RESERVED)}"
     elif isinstance(err, UnexpectedToken):
         message = f"unexpected {str(err.token)!r}; expected {_expected(set(err.expected), start)}"
     elif isinstance(err, UnexpectedCharacters):

@@ -64,13 +64,13 @@ def test_declarations():
         'param t_c = 3.0 s\n'
         'def slow(x) := fast(x) & a > 0\n'
         'rule R "Title" (StVO §7(2), §7a): G(a > 0)\n'
-        'rulebook book: R > {S, T}\n'
+        'rulebook book: R > {Q, T}\n'
         'include "more.stl"\n')
     assert decls == [
         s.Param("t_c", 3.0, "s"),
         s.Def("slow", ("x",), s.And(s.Call("fast", (s.Var("x"),)), A)),
         s.Rule("R", "Title", "StVO §7(2), §7a", s.Always(0.0, math.inf, A)),
-        s.RuleBookDecl("book", (("R",), ("S", "T"))),
+        s.RuleBookDecl("book", (("R",), ("Q", "T"))),
         s.Include("more.stl"),
     ]
 
@@ -119,3 +119,15 @@ def test_declarations_raise_only_stl_errors(text):
         parse_declarations(text)
     except StlError:
         pass
+
+
+@pytest.mark.parametrize("text, column", [("forall X: X.v > 0", 8), ("exists G: p(G)", 8), ("S > 0", 1)])
+def test_operator_letters_are_reserved(text, column):
+    with pytest.raises(StlSyntaxError) as info:
+        parse_formula(text)
+    assert info.value.column == column and "is a reserved word and cannot be a name" in info.value.message
+
+
+def test_a_param_may_not_take_a_reserved_name():
+    with pytest.raises(StlSyntaxError, match="'G' is a reserved word"):
+        parse_declarations("param G = 1\n")
