@@ -28,6 +28,7 @@ from typing import Callable
 
 import numpy as np
 
+from stlkit.traffic.files import write_text
 from stlkit.traffic.rulefiles import builtin_params
 
 PHASES = ("R_I2", "R_I6", "R_G1")  # the trainer's order: the hardest rule first, as in the paper
@@ -105,7 +106,7 @@ def train_phases(config: ExperimentConfig, train, log: Callable[[str], None] = p
             args = Args(rule=rule, steps=config.steps, out=folder, seed=config.seed * 1000 + k,
                         resume=(folder / "checkpoint.pt").exists(), threads=config.threads)
             run_phase(args, scenarios=traffic, progress=True)
-            (folder / WALL).write_text(json.dumps({"wall_s": time.perf_counter() - start}) + "\n")
+            write_text(folder / WALL, json.dumps({"wall_s": time.perf_counter() - start}) + "\n")
         out[rule] = {"run": folder, "wall_s": _wall(folder), **curve_summary(folder)}
         log(f"phase {rule}: explained variance {out[rule]['final_explained_variance']:.3f} "
             f"(last 10 % of updates {out[rule]['late_explained_variance']:.3f}), trained in {out[rule]['wall_s']:.0f} s")
@@ -360,7 +361,7 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
                "evaluation": evaluation, "truck_and_sign": truck, "heatmaps": maps,
                "targets": targets(evaluation, maps, training), "timings": timings, "machine": machine(config)}
     results = _plain(results)
-    (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
     write_markdown(results, out / "results.md")
     log(f"results: {out / 'results.md'}, {out / 'results.json'}")
     for t in results["targets"]:
@@ -431,7 +432,7 @@ def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) 
     meta = {k: r["config"][k] for k in ("scenarios", "steps", "seed")}
     meta.update(highd=bool(r["config"].get("highd")), critic_weight=r["critic_weight"]["chosen"],
                 held_out_indices=r["scenarios"]["held_out_indices"], targets=r["targets"])
-    (Path(dest) / "experiment.json").write_text(json.dumps(meta, indent=1) + "\n")
+    write_text(Path(dest) / "experiment.json", json.dumps(meta, indent=1) + "\n")
     written = [Path(dest) / "experiment.json"]
     for rule in phases:  # a loop over the three critics
         src, dst = Path(run_dir) / "critics" / rule, Path(dest) / rule

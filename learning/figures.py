@@ -13,6 +13,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from stlkit.learning.heatmap import Grid
+from stlkit.traffic.files import replacing
 from stlkit.traffic.world import Dense, Road
 
 COLOURS = {"R_I2": "tab:green", "R_I6": "tab:blue", "R_G1": "tab:red", "baseline": "tab:red", "learned": "tab:blue"}
@@ -44,7 +45,8 @@ def curves(metrics: Mapping[str, "object"], column: str, label: str, path: Path,
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
     return path
 
@@ -90,7 +92,8 @@ def heatmap_pair(value: np.ndarray, robustness: np.ndarray, road: Road, grid: Gr
     axes[1].set_xlabel("x [m]")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
     return path
 
@@ -128,6 +131,7 @@ def trajectories(road: Road, paths: Mapping[str, Sequence[np.ndarray]], others: 
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
     return path

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from stlkit.traffic.files import write_text
+
 STATUS = {"returned": "returned", "stayed": "never left it", "not_back": "not back by the sign",
           "no_sign": "sign not reached"}
 RULE_NAMES = {"R_G1": "safe distance", "R_I6": "no overtaking: rightmost lane", "R_I2": "not faster than the left"}
@@ -160,5 +162,5 @@ def markdown(r: dict, figures: str = "figures") -> str:
 
 
 def write_markdown(results: dict, path: Path, figures: str = "figures") -> Path:
-    Path(path).write_text(markdown(results, figures))
+    write_text(path, markdown(results, figures))
     return Path(path)

@@ -44,6 +44,7 @@ from stlkit.learning.td import explained_variance, fit_value, gae, make_optimize
 from stlkit.planner.lattice import PlannerConfig
 from stlkit.planner.plan import baseline
 from stlkit.planner.sim import EnvConfig, ReplayEnv
+from stlkit.traffic.files import replacing, write_text
 from stlkit.traffic.rulefiles import load_rules
 
 METRICS = ("step", "explained_variance", "episode_reward_mean", "value_loss", "steps_per_second")
@@ -175,7 +176,8 @@ def plot_curves(run: Path) -> Path:
     axes[0].legend(loc="lower right", fontsize="small")
     axes[0].set_ylim(min(-0.1, axes[0].get_ylim()[0]), 1.05)
     fig.suptitle(f"{run.name}: {json.loads((run / 'config.json').read_text())['rule']}")
-    fig.savefig(run / "curves.png", dpi=110)
+    with replacing(run / "curves.png") as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return run / "curves.png"
 
@@ -211,7 +213,7 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
         run.mkdir(parents=True, exist_ok=True)
         write_metrics(run / "metrics.csv", [])
         step = 0
-    (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    write_text(run / "config.json", json.dumps(config, indent=2) + "\n")
 
     # The actor: the baseline planner (standard costs and the immediate rule cost) with the
     # current critic as a value cost. The critic is the same object the optimizer updates.

@@ -68,6 +68,7 @@ def run(args) -> int:
     from stlkit.planner.plan import baseline
     from stlkit.planner.sim import EnvConfig, ReplayEnv
     from stlkit.traffic.batch import with_signs
+    from stlkit.traffic.files import write_text
     from stlkit.traffic.plaincsv import write_plain
     from stlkit.traffic.recordings import read_scenarios, recording_files
 
@@ -109,7 +110,7 @@ def run(args) -> int:
     if args.animate:
         summary["files"]["animation"] = str(out / "episode.gif")
         _animation(env, fans, out / "episode.gif")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     _print(summary)
     return 0
 
@@ -196,6 +197,8 @@ def _fan(ax, fan, chosen_only: bool = False) -> None:
 def _picture(env, fans, path) -> None:
     import matplotlib
 
+    from stlkit.traffic.files import replacing
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
@@ -229,7 +232,8 @@ def _picture(env, fans, path) -> None:
     ax.set_title(f"ego {env.ego_id}: {len(fans)} replanning steps; candidate fans at {when} s "
                  "(grey: valid, red: infeasible or colliding, blue: chosen)", fontsize=9, loc="left")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
 
 

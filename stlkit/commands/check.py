@@ -77,8 +77,16 @@ def run(args) -> int:
     from stlkit.traffic.recordings import recording_files
     from stlkit.traffic.report import document, provenance, rows
 
+    import os
+
+    cores = os.cpu_count() or 1
     if args.jobs < 1:
         raise UsageError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.jobs > cores:  # more workers than cores only cost memory
+        print(f"stlkit check: --jobs {args.jobs}: using the {cores} cores of this machine", file=sys.stderr)
+        args.jobs = cores
+    if args.top < 0:
+        raise UsageError(f"--top must be a number of violations, 0 or more, got {args.top}")
     files = [str(f) for f in recording_files(args.path)]
     options = make_options(files, rules=args.rules, rule=args.rule, ego=args.ego, direction=args.direction,
                            zones=parse_signs(args.no_overtaking), params=parse_params(args.param),

@@ -87,7 +87,10 @@ def run(args) -> int:
     rho = evaluator(signals)
     out = pd.DataFrame({"t": times if times is not None else np.arange(len(rho)) * dt, "robustness": rho})
     if args.out:
-        out.to_csv(args.out, index=False)
+        from stlkit.traffic.files import replacing
+
+        with replacing(args.out) as tmp:
+            out.to_csv(tmp, index=False)
         print(f"wrote {len(rho)} samples to {args.out}; robustness at t=0: {rho[0]:.6g}")
     else:
         print(out.to_string(index=False))

@@ -21,6 +21,7 @@ def add_arguments(p) -> None:
                         "2.78: congestion)")
     p.add_argument("--hard-braking", type=float, default=0.0, metavar="PER_MIN",
                    help="sudden hard braking events per minute and direction (default 0)")
+    p.add_argument("--force", action="store_true", help="replace recordings that OUT_DIR already holds")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -31,7 +32,7 @@ def run(args) -> int:
     from stlkit.errors import UsageError
     from stlkit.traffic.generator import GeneratorConfig, generate_recording
     from stlkit.traffic.generator.simulate import WARM_UP
-    from stlkit.traffic.highd import write_recording
+    from stlkit.traffic.highd import recording_paths, write_recording
 
     if not 1 <= args.recordings <= 99:
         raise UsageError(f"--recordings must be in 1 … 99 (two-digit file names), got {args.recordings}")
@@ -46,6 +47,11 @@ def run(args) -> int:
     out = Path(args.out_dir)
     if out.exists() and not out.is_dir():
         raise UsageError(f"OUT_DIR {str(out)!r} exists and is not a folder")
+    taken = [p.name for k in range(1, args.recordings + 1) for p in recording_paths(out / f"{k:02d}_tracks.csv")
+             if p.exists()]
+    if taken and not args.force:
+        raise UsageError(f"OUT_DIR {str(out)!r} already holds {', '.join(taken[:3])}"
+                         f"{' …' if len(taken) > 3 else ''}; --force replaces them")
     out.mkdir(parents=True, exist_ok=True)
     bar = _progress(args.recordings * 2 * (WARM_UP + config.duration), quiet=args.quiet or not sys.stderr.isatty())
     try:

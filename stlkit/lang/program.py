@@ -148,6 +148,9 @@ def _read(path: str) -> str:
         return ""
 
 
+MAX_RULE_FILE = 8 * 2**20  # [bytes] rule files are text written by people; anything larger is not one
+
+
 def _load_file(given: Path, rs: RuleSet, stack: tuple[Path, ...]) -> None:
     """Read one file into `rs`; errors name it as it was given (includes: relative to their file)."""
     path = given.resolve()
@@ -158,7 +161,12 @@ def _load_file(given: Path, rs: RuleSet, stack: tuple[Path, ...]) -> None:
     if path in rs.resolved:
         return  # already included through another file
     try:
-        text = path.read_text(encoding="utf-8")
+        if path.is_file() and path.stat().st_size > MAX_RULE_FILE:
+            raise StlNameError(f"a rule file holds at most {MAX_RULE_FILE // 2**20} MiB of text; this one is "
+                               f"{path.stat().st_size / 2**20:.0f} MiB", file=display)
+        if not path.is_file() and path.exists():
+            raise StlNameError("not a rule file (a folder or a device?)", file=display)
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is no part of the text
     except FileNotFoundError:
         raise StlNameError("rule file not found", file=display) from None
     except (OSError, UnicodeDecodeError) as err:

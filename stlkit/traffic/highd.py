@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from stlkit.errors import DataError
+from stlkit.traffic.files import replacing
 from stlkit.traffic.tables import read_table, require, vehicle_rows
 from stlkit.traffic.world import CHANNELS, Road, Scenario, Traffic
 
@@ -512,7 +513,8 @@ def write_recording(scenarios: Sequence[Scenario], tracks_path: str | Path) -> N
         for c, d in tables.decimals.items():
             if c in out and d != DECIMALS and out[c].dtype.kind == "f":
                 out[c] = np.char.mod(f"%.{d}f", out[c].to_numpy())
-        out.to_csv(path, index=False, float_format=f"%.{DECIMALS}f", lineterminator="\n")
+        with replacing(path) as tmp:
+            out.to_csv(tmp, index=False, float_format=f"%.{DECIMALS}f", lineterminator="\n")
 
 
 def _ordered(scenarios: Sequence[Scenario]) -> list[Scenario]:

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from stlkit.errors import DataError
+from stlkit.traffic.files import replacing, write_text
 from stlkit.traffic.tables import read_table, require, vehicle_rows
 from stlkit.traffic.world import CHANNELS, SIGN_KINDS, Road, Scenario, Sign, Traffic
 
@@ -99,8 +100,10 @@ def write_plain(scenario: Scenario, csv_path: str | Path) -> None:
            "signs": [{"kind": s.kind, "x": float(s.x)} for s in road.signs],
            "source": {key: v for key, v in scenario.source.items() if key not in _LOCAL}}
     path.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(path, index=False, lineterminator="\n")
-    sidecar_path(path).write_text(json.dumps(doc, indent=2, default=_jsonable) + "\n")
+    text = json.dumps(doc, indent=2, default=_jsonable) + "\n"  # before anything is written: it may refuse
+    with replacing(path) as tmp:
+        df.to_csv(tmp, index=False, lineterminator="\n")
+    write_text(sidecar_path(path), text)
 
 
 def _show(value: Any) -> str:

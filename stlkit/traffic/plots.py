@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from stlkit.traffic.files import replacing
+
 
 def plot_robustness(reports: list[dict], path: str | Path, egos: list[int] | None = None, limit: int = 4) -> None:
     """One panel per ego (the given ones, else the `limit` worst offenders), one line per rule."""
@@ -37,5 +39,6 @@ def plot_robustness(reports: list[dict], path: str | Path, egos: list[int] | Non
         ax.legend(loc="upper right", fontsize=8, ncol=4)
     axes[-1, 0].set_xlabel("time [s] (shaded: violated)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)

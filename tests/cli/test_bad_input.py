@@ -1,0 +1,62 @@
+"""Nothing lost, nothing silently wrong: refusals that keep earlier outputs, and bounds on input."""
+
+import pytest
+
+from stlkit.cli import main
+from stlkit.traffic.files import replacing
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_generate_refuses_to_replace_recordings_without_force(capsys, tmp_path):
+    assert run(capsys, "generate", tmp_path, "--duration", "5", "--quiet")[0] == 0
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    code, _, err = run(capsys, "generate", tmp_path, "--duration", "6", "--seed", "1", "--quiet")
+    assert code == 2 and "already holds 01_tracks.csv" in err and "--force" in err
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    assert run(capsys, "generate", tmp_path, "--duration", "6", "--seed", "1", "--quiet", "--force")[0] == 0
+    assert (tmp_path / "01_tracks.csv").read_bytes() != before["01_tracks.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(before)  # no temporary file left
+
+
+def test_a_write_that_fails_leaves_the_old_file_and_no_temporary(tmp_path):
+    path = tmp_path / "out.csv"
+    path.write_text("old\n")
+    with pytest.raises(RuntimeError):
+        with replacing(path) as tmp:
+            tmp.write_text("half of the new")
+            raise RuntimeError("killed while writing")
+    assert path.read_text() == "old\n" and list(tmp_path.iterdir()) == [path]
+    with replacing(path) as tmp:
+        assert tmp.suffix == ".csv" and tmp.parent == path.parent
+        tmp.write_text("new\n")
+    assert path.read_text() == "new\n" and list(tmp_path.iterdir()) == [path]
+
+
+def test_jobs_are_capped_at_the_cores_and_top_must_not_be_negative(capsys, tmp_path):
+    run(capsys, "generate", tmp_path, "--duration", "4", "--quiet")
+    code, out, err = run(capsys, "check", tmp_path, "--jobs", "1000", "--quiet")
+    assert code in (0, 1) and "--jobs 1000: using the" in err and "vehicles checked" in out
+    code, _, err = run(capsys, "check", tmp_path, "--top", "-1")
+    assert code == 2 and "--top must be a number of violations, 0 or more, got -1" in err
+
+
+def test_rule_files_with_a_byte_order_mark_are_read(capsys, tmp_path):
+    path = tmp_path / "bom.stl"
+    path.write_bytes(b"\xef\xbb\xbf" + 'rule A "a" (x):\n    G(speed < 30)\n'.encode())
+    code, out, _ = run(capsys, "parse", path)
+    assert code == 0 and out.startswith('rule A "a" (x):')
+
+
+def test_what_is_not_a_rule_file_is_refused_before_reading_it(capsys, tmp_path):
+    big = tmp_path / "big.stl"
+    with open(big, "wb") as f:
+        f.truncate(9 * 2**20)
+    code, _, err = run(capsys, "parse", big)
+    assert code == 2 and "big.stl: a rule file holds at most 8 MiB of text" in err
+    code, _, err = run(capsys, "parse", "/dev/zero")
+    assert code == 2 and "/dev/zero: not a rule file" in err and "Traceback" not in err
