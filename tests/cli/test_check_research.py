@@ -185,7 +185,7 @@ def test_a_violation_by_a_hair_keeps_its_sign(capsys, tmp_path):
     path = tmp_path / "hair.csv"
     write_plain(sc, path)
     rules = tmp_path / "hair.stl"
-    rules.write_text('rule X "x" (x):\n    G(x >= 0.3 m)\n')
+    rules.write_text('rule HAIR "x" (x):\n    G(x >= 0.3 m)\n')
     code, out, _ = run(capsys, "check", path, "--rules", rules, "--format", "json", "--trace")
     (r,) = json.loads(out)["results"]
     assert code == 1 and r["verdict"] == "violated"
