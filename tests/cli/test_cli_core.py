@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -72,13 +71,13 @@ def test_bad_input_is_one_error_and_exit_2(capsys, tmp_path, argv, message):
     assert "Traceback" not in err
 
 
-def test_help_is_quick_and_imports_no_torch():
-    start = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", "import sys; from stlkit.cli import main; main(['--help'])"],
-                          capture_output=True, text=True)
-    elapsed = time.perf_counter() - start
+def test_help_imports_no_torch_or_matplotlib():
+    # What keeps `stlkit --help` quick: neither the package nor the help pulls in torch or matplotlib.
+    code = ("import sys\nfrom stlkit.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print('heavy:', 'torch' in sys.modules, 'matplotlib' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert "parse" in proc.stdout and "eval" in proc.stdout
+    assert proc.stdout.strip().splitlines()[-1] == "heavy: False False", proc.stdout + proc.stderr
     probe = subprocess.run([sys.executable, "-c", "import stlkit, sys; print('torch' in sys.modules, "
                             "'matplotlib' in sys.modules)"], capture_output=True, text=True)
     assert probe.stdout.strip() == "False False"
-    assert elapsed < 5.0  # generous for a loaded CI machine; typically ~0.2 s

@@ -1,7 +1,5 @@
 """The critic: the layer against a per-node oracle, invariances, gradients everywhere, and a quick fit."""
 
-import time
-
 import numpy as np
 import torch
 from hypothesis import given, settings
@@ -114,8 +112,9 @@ def test_evaluate_returns_numpy_values_without_gradients():
     assert evaluate(critic, traffic(np.random.default_rng(5), 0)).shape == (0,)
 
 
-def test_a_linear_value_is_learnt_within_seconds():
-    """A value that is a linear function of the state (speed, lane, gaps ahead) is fitted to EV > 0.9."""
+def test_a_linear_value_is_learnt_in_a_few_rounds():
+    """A value that is a linear function of the state (speed, lane, gaps ahead) is fitted to EV > 0.9
+    within 15 rounds of two epochs (seeded: it takes 6 here), whatever the machine's speed."""
     torch.manual_seed(6)
     s = traffic(np.random.default_rng(6), 256)
     g = build_graph(s)
@@ -124,9 +123,11 @@ def test_a_linear_value_is_learnt_within_seconds():
     critic = Critic()
     opt = make_optimizer(critic)
     rng = np.random.default_rng(0)
-    t0, ev = time.perf_counter(), -np.inf
-    while time.perf_counter() - t0 < 20 and ev <= 0.9:
+    ev = -np.inf
+    for _ in range(15):
         fit_value(critic, g, target, opt, epochs=2, rng=rng)
         with torch.no_grad():
             ev = explained_variance(critic(g).numpy(), target)
+        if ev > 0.9:
+            break
     assert ev > 0.9, ev

@@ -44,7 +44,6 @@ def test_tiny_experiment_writes_results_and_figures(tiny):
     c = results["evaluation"]["comparison"]
     assert c["better"] + c["equal"] + c["worse"] == n
     assert all(isinstance(t["met"], bool) and t["detail"] for t in results["targets"])
-    assert len(results["targets"]) == 8
     assert set(results["heatmaps"]["R_I6"]["fall"]["lanes"]) == {"0", "1", "2"}
     for name in FIGURES:
         assert (out / "figures" / name).stat().st_size > 1000
@@ -52,6 +51,10 @@ def test_tiny_experiment_writes_results_and_figures(tiny):
     for heading in ("## Targets", "## Training", "## Held-out episodes", "## Truck and sign", "## Heatmaps"):
         assert heading in text
     assert "256 steps per phase instead of 20 000" in text
+    for t in results["targets"]:  # every target a row of the page, as results.json has it
+        assert f"| {t['target']} | {'yes' if t['met'] else '**no**'} | {t['detail']} |" in text
+    rules = {r: any(t["target"].startswith(r) for t in results["targets"]) for r in ("R_I6", "R_G1", "R_I2")}
+    assert rules == {"R_I6": True, "R_G1": True, "R_I2": True}
     assert any("phase R_I6" in line for line in lines)
 
 

@@ -44,8 +44,19 @@ def edges_of(g: Graph) -> dict[tuple[int, int], np.ndarray]:
     return {(int(s), int(d)): f.numpy() for (s, d), f in zip(g.edge_index.T, g.edge_attr)}
 
 
-def test_feature_tables_have_the_documented_sizes():
-    assert (len(NODE_FEATURES), len(EGO_FEATURES), len(EDGE_FEATURES)) == (4, 12, 6)
+def test_feature_names_name_the_columns_of_the_graph():
+    # Each table names its columns: as many names as columns, and each name reads the quantity it
+    # says in the hand-built scene (B is left of the ego, A in its lane 30 m ahead; the ego at 20 m/s).
+    g = build_graph(scene())
+    assert (g.x.shape[1], g.ego_attr.shape[1], g.edge_attr.shape[1]) == \
+        (len(NODE_FEATURES), len(EGO_FEATURES), len(EDGE_FEATURES))
+    node, ego, edge = ({n: k for k, n in enumerate(t)} for t in (NODE_FEATURES, EGO_FEATURES, EDGE_FEATURES))
+    e = edges_of(g)
+    assert e[2, 0][edge["LeftOf"]] == 1 and e[1, 0][edge["SameLane"]] == 1
+    assert e[1, 0][edge["RelativePosEgoX"]] == pytest.approx(30 / 50)
+    assert g.x[1, node["PosEgoFrameX"]].item() == pytest.approx(30 / 50) and g.x[0, node["Lane"]].item() == 1
+    assert g.ego_attr[0, ego["Velocity"]].item() == pytest.approx((20 - 15) / 20)
+    assert g.ego_attr[0, ego["NonOvertakingTSRelative"]].item() == pytest.approx((60 - 50) / 50)
 
 
 def test_nodes_of_the_hand_built_scene():

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stlkit.learning.rewards import PROGRESS_WEIGHT, ROBUSTNESS_WEIGHT, progress_reward, robustness_reward, step_rewards
+from stlkit.learning.rewards import progress_reward, robustness_reward, step_rewards
 
 
 def info(x, vx, rho=None):
@@ -15,8 +15,13 @@ def info(x, vx, rho=None):
             "robustness": {"R_I6": np.asarray(rho if rho is not None else np.zeros_like(x), dtype=float)}}
 
 
-def test_weights_are_the_papers():
-    assert (ROBUSTNESS_WEIGHT, PROGRESS_WEIGHT) == (10.0, 8.0)
+def test_rewards_at_their_extremes():
+    # The paper's weights, by what a step pays: +10 for robustness 1 and +8 for full progression
+    # (on the goal line at 30 m/s); -10 for robustness -1 standing 350 m or more before the goal.
+    best = info([300.0], [30.0], rho=[1.0])
+    worst = info([-100.0], [0.0], rho=[-1.0])
+    np.testing.assert_allclose(step_rewards(best, "R_I6", 300.0), [18.0])
+    np.testing.assert_allclose(step_rewards(worst, "R_I6", 300.0), [-10.0])
 
 
 def test_robustness_reward_is_ten_times_the_clipped_robustness():

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from stlkit.learning.critic import Critic
 from stlkit.learning.graph import Graph, StateBatch, build_graph
-from stlkit.learning.td import GAMMA, explained_variance, fit_value, gae, minibatches, next_values
+from stlkit.learning.td import explained_variance, fit_value, gae, minibatches, next_values
 from stlkit.traffic.world import Road
 
 
@@ -135,4 +135,17 @@ def test_fit_value_lowers_the_loss():
     first = fit_value(critic, g, target, opt, epochs=1)["value_loss"]
     for _ in range(5):
         last = fit_value(critic, g, target, opt)["value_loss"]
-    assert last < 0.5 * first and GAMMA == 0.99
+    assert last < 0.5 * first
+
+
+def test_default_discount_and_lambda():
+    # With the default γ, a reward one step later counts 0.99 of itself: the λ = 1 return of
+    # rewards (0, 1), the episode ending after the second step, is 0.99 at the first step.
+    _, g = gae(np.array([0.0, 1.0]), np.zeros(2), np.zeros(2), [False, True], [False, False], lam=1.0)
+    np.testing.assert_allclose(g, [0.99, 1.0])
+    # The default λ = 0.95 mixes the one-step return 0 + 0.99·V(s_1) and the two-step return 0.99·1:
+    # G_0 = 0.05·0.99·V(s_1) + 0.95·0.99, for V(s_1) = 0 and 2.
+    _, g = gae(np.array([0.0, 1.0]), np.zeros(2), np.zeros(2), [False, True], [False, False])
+    np.testing.assert_allclose(g, [0.95 * 0.99, 1.0])
+    _, g = gae(np.array([0.0, 1.0]), np.array([0.0, 2.0]), np.array([2.0, 0.0]), [False, True], [False, False])
+    np.testing.assert_allclose(g[0], 0.05 * 0.99 * 2 + 0.95 * 0.99)

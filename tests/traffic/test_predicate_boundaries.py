@@ -149,8 +149,10 @@ def test_r_i6_is_broken_from_detection_range_before_the_sign():
     # The ego in lane 1, 1 cm before and after the zone's start (0.2 m/s: 2 cm per sample).
     trace = body("R_I6", car(pair(150.0), y=LANE1, vx=0.2), signs=SIGN)
     assert_flips(trace, below_holds=True)
-    # Inside the zone in lane 1 the body is in_rightmost_lane: -(4.35 - 3.5)/20.
-    assert trace[1] == pytest.approx(-0.85 / M20)
+    # The body max(-no_overtaking_sign, in_rightmost_lane): just inside, the zone's -0.01/200 ...
+    np.testing.assert_allclose(trace, [EPS / M200, -EPS / M200], atol=1e-12)
+    # ... and deeper inside, in lane 1: in_rightmost_lane = -(4.35 - 3.5)/20.
+    assert body("R_I6", car(160.0, y=LANE1), signs=SIGN)[0] == pytest.approx(-0.85 / M20)
 
 
 # --------------------------------------------------------------------------- lateral (20 m)
@@ -213,8 +215,8 @@ def test_left_of_flips_at_right_of_a_equal_to_left_of_b():
     assert atom("exists x: left_of(x, ego)", car(0.0), car(0.0, y=8.75))[0] == pytest.approx(4.5 / M200)
     # The lateral part decides when x is barely left: right(x) - left(ego) = 0.1 m.
     assert atom("exists x: left_of(x, ego)", car(0.0), car(0.0, y=3.65))[0] == pytest.approx(0.1 / M20)
-    # On the right it is not left of the ego; nor the ego of itself in the same lane.
-    assert atom("exists x: left_of(x, ego)", car(0.0, y=LANE1), car(0.0))[0] == pytest.approx(-1.7 / M20)
+    # On the right it is not left of the ego (0.85 - 6.15), nor in the same lane (2.65 - 0.9 - 2.65).
+    assert atom("exists x: left_of(x, ego)", car(0.0, y=LANE1), car(0.0))[0] == pytest.approx(-5.3 / M20)
     assert atom("exists x: left_of(x, ego)", car(0.0), car(0.0, y=2.0))[0] == pytest.approx(-1.55 / M20)
 
 
@@ -269,10 +271,15 @@ def test_cut_in_decided_by_the_lateral_offset():
 
 
 def test_a_car_within_its_lane_does_not_cut_in():
-    # Centred in lane 1 drifting right: single_lane = 0.85/20 > 0, so -single_lane decides.
-    rho = atom("exists x: cut_in(x, ego)", car(0.0), car(10.0, y=LANE1, vy=-0.5))
+    # x centred in lane 1 drifting right, within its lane: single_lane(x) = (1.75 - hy)/20 > 0.
+    # The ego straddles lanes 0 and 1 (y = 3.3: [2.4, 4.2]), so they share lane 1 by 0.7/20, and
+    # x moves towards it: -single_lane(x) decides.
+    rho = atom("exists x: cut_in(x, ego)", car(0.0, y=3.3), car(10.0, y=LANE1, vy=-0.5))
     hy = rotated_hy(20.0, -0.5)
     assert rho[0] == pytest.approx(-(1.75 - hy) / M20)
+    # In lane 1 beside an ego in lane 0, not sharing its lane: in_same_lane = -(3.5 - 2.65)/20 decides.
+    rho = atom("exists x: cut_in(x, ego)", car(0.0), car(10.0, y=LANE1, vy=-0.5))
+    assert rho[0] == pytest.approx(-0.85 / M20)
 
 
 # --------------------------------------------------------------------------- speed (69.44 m/s)
@@ -359,17 +366,18 @@ def test_r_i2_needs_three_slow_cars_ahead_of_the_one_beside():
                                                   ("in_queue_of_vehicles", 16.67)])
 def test_traffic_conditions_need_three_cars_ahead_below_their_speed(condition, threshold):
     # x, the last car of a queue of four in lane 1, 10 m apart; the three ahead at the threshold
-    # ± 1 cm/s. Robustness: the third best of min(in_same_lane 2.65/20, in_front_of, speed part).
+    # ± 1 cm/s. Robustness: the third best of min(in_same_lane, in_front_of, speed part) over the others.
     for speed, holds in ((threshold - EPS, True), (threshold + EPS, False)):
         cars = [car(0.0)] + [car(10.0 * k, y=LANE1, vx=speed) for k in range(4)]
-        rho = atom(f"exists x: {condition}(x) & !in_front_of(ego, x) & left_of(x, ego)", *cars)[0]
+        rho = atom(f"exists x: {condition}(x) & left_of(x, ego)", *cars)[0]
         assert (rho > 0) == holds, (speed, rho)
-    # At a standstill the speed part is the threshold/69.44, the third gap 25.5/200.
-    cars = [car(0.0)] + [car(10.0 * k, y=LANE1, vx=0.0) for k in range(4)]
-    got = atom(f"exists x: {condition}(x) & left_of(x, ego)", *cars)[0]
-    assert got == pytest.approx(min(threshold / MS, 25.5 / M200, 4.5 / M200))
-    alone = atom(f"exists x: {condition}(x)", *cars[:2] + [car(10.0 * k, y=LANE1, vx=0.0) for k in (1, 2, 3)])
-    assert np.max(alone) == pytest.approx(min(threshold / MS, 25.5 / M200))
+        assert rho == pytest.approx(EPS / MS if holds else -EPS / MS)
+    # 1 m/s below the threshold, the speed part 1/69.44 decides: the nearest of the three ahead
+    # is 5.5/200 away (exists>=3 takes the third best), left_of is 4.5/200.
+    cars = [car(0.0)] + [car(10.0 * k, y=LANE1, vx=threshold - 1.0) for k in range(4)]
+    assert atom(f"exists x: {condition}(x) & left_of(x, ego)", *cars)[0] == pytest.approx(1 / MS)
+    # The same speeds but only two cars ahead: the third best is the ego, not in lane 1.
+    assert atom(f"exists x: {condition}(x) & left_of(x, ego)", *cars[:4])[0] < 0
 
 
 # --------------------------------------------------------------------------- acceleration (10.5 m/s²)
