@@ -40,6 +40,8 @@ def add_arguments(p) -> None:
 def parse_params(items) -> dict:
     from stlkit.errors import UsageError
 
+    import math
+
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
@@ -47,8 +49,10 @@ def parse_params(items) -> dict:
             raise UsageError(f"--param {item!r}: expected NAME=VALUE, e.g. --param t_c=2.0")
         try:
             out[name.strip()] = float(value)
+            if not math.isfinite(out[name.strip()]):
+                raise ValueError(value)
         except ValueError:
-            raise UsageError(f"--param {item!r}: {value!r} is not a number") from None
+            raise UsageError(f"--param {item!r}: {value!r} is not a finite number") from None
     return out
 
 

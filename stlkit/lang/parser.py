@@ -31,7 +31,11 @@ def _span(meta_or_token: Any) -> s.Span | None:
 
 
 def _float(token: Token) -> float:
-    return float(str(token))
+    value = float(str(token))
+    if not math.isfinite(value):  # 1e999: the text is a number, but no float holds it
+        raise StlTypeError(f"the number {str(token)} is too large to be represented; write inf for no bound",
+                           line=token.line, column=token.column)
+    return value
 
 
 @v_args(inline=True, meta=True)

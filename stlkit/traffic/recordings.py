@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from stlkit.errors import DataError, UsageError
+from stlkit.traffic.tables import first_line
 from stlkit.traffic.world import Scenario
 
 __all__ = ["is_highd", "recording_files", "read_scenarios", "input_signals", "frame0"]
@@ -59,11 +60,7 @@ def input_signals(paths) -> list[str]:
         if is_highd(path):
             names = list(DERIVED_TRACKS) + list(META_SIGNALS)
         else:
-            try:
-                with open(path, newline="") as f:
-                    names = f.readline().rstrip("\r\n").split(",")
-            except OSError:
-                names = []
+            names = first_line(path).split(",")
             names = [n for n in names if n not in COLUMNS]
         found += [n for n in names if n not in found]
     return found

@@ -35,8 +35,7 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = (),
     path = Path(path)
     if not path.is_file():
         raise DataError("no such file", file=str(path))
-    with open(path, newline="") as f:
-        header = f.readline().rstrip("\r\n")
+    header = first_line(path)
     if not header.strip():
         raise DataError("the file is empty", file=str(path))
     got = header.split(",")
@@ -45,13 +44,13 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = (),
     _check_header(path, got, list(columns))
     dtype = {c: (str if kind == "text" else np.float64) for c, kind in columns.items()}
     try:
-        df = pd.read_csv(path, dtype=dtype, skip_blank_lines=False, **_EXACT)
+        df = pd.read_csv(path, dtype=dtype, skip_blank_lines=False, encoding="utf-8-sig", **_EXACT)
     except pd.errors.ParserError as err:
         found = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", str(err))
         raise DataError(f"row {found[2]}: expected {found[1]} fields, found {found[3]}" if found else str(err),
                         file=str(path)) from None
     except ValueError:  # a token that is not a number; find it in the raw text
-        raw = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False)
+        raw = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False, encoding="utf-8-sig")
         checks = [(c, (pd.to_numeric(raw[c], errors="coerce").isna() & ((raw[c].str.strip() != "") | (kind != "number?"))
                        ).to_numpy(), _token_problem(raw, c, kind))
                   for c, kind in columns.items() if kind != "text"]
@@ -138,6 +137,21 @@ def _check_header(path: Path, got: list[str], expected: list[str]) -> None:
         k = next(k for k, (a, b) in enumerate(zip(got, expected)) if a != b)
         raise DataError(f"row 1: column {k + 1} is '{got[k]}' where '{expected[k]}' belongs; the columns must be in "
                         f"the order {', '.join(expected)}", file=str(path))
+
+
+def first_line(path: Path) -> str:
+    """The header of a CSV file; a `DataError` when the file is not UTF-8 text (a byte-order mark
+    is allowed) or cannot be read."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            line = f.readline()
+            f.read(1 << 16)  # a binary file usually shows itself in its first bytes
+    except UnicodeDecodeError as err:
+        raise DataError(f"not UTF-8 text (byte 0x{err.object[err.start]:02x} at offset {err.start}); expected a "
+                        "CSV file", file=str(path)) from None
+    except OSError as err:
+        raise DataError(f"cannot read the file: {err.strerror}", file=str(path)) from None
+    return line.rstrip("\r\n")
 
 
 def _names(cols: list[str]) -> str:

@@ -60,3 +60,23 @@ def test_what_is_not_a_rule_file_is_refused_before_reading_it(capsys, tmp_path):
     assert code == 2 and "big.stl: a rule file holds at most 8 MiB of text" in err
     code, _, err = run(capsys, "parse", "/dev/zero")
     assert code == 2 and "/dev/zero: not a rule file" in err and "Traceback" not in err
+
+
+def test_a_file_that_is_not_utf8_text_is_a_located_error(capsys, tmp_path):
+    path = tmp_path / "gz.csv"
+    path.write_bytes(b"\x1f\x8b\x08\x00\xff\xfe binary")
+    (tmp_path / "gz.road.json").write_text('{"dt": 0.1, "lane_bounds": [0, 3.5], "x_range": [0, 100]}')
+    code, _, err = run(capsys, "check", path)
+    assert code == 2 and "gz.csv: not UTF-8 text (byte 0x8b at offset 1); expected a CSV file" in err
+    assert "Traceback" not in err
+
+
+def test_params_and_numbers_must_be_finite(capsys, tmp_path):
+    run(capsys, "generate", tmp_path, "--duration", "4", "--quiet")
+    for value in ("nan", "inf", "1e999"):
+        code, _, err = run(capsys, "check", tmp_path, "--param", f"t_c={value}")
+        assert code == 2 and f"--param 't_c={value}': '{value}' is not a finite number" in err
+    rules = tmp_path / "huge.stl"
+    rules.write_text('rule A "a" (x):\n    G(1e999 > speed)\n')
+    code, _, err = run(capsys, "check", tmp_path, "--rules", rules)
+    assert code == 2 and "huge.stl:2:7: the number 1e999 is too large to be represented" in err

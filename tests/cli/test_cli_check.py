@@ -74,7 +74,7 @@ def test_plot_writes_a_png(capsys, recording, tmp_path):
     (["--rule", "R_G9"], "unknown rule 'R_G9' (the rules are R_G1, R_I2, R_I6, R_G2, R_G3); did you mean"),
     (["--ego", "77"], "unknown ego id 77"),
     (["--param", "t_c"], "--param 't_c': expected NAME=VALUE"),
-    (["--param", "t_c=soon"], "'soon' is not a number"),
+    (["--param", "t_c=soon"], "'soon' is not a finite number"),
     (["--param", "t_k=2"], "unknown param 't_k'"),
     (["--no-overtaking", "5000"], "x = 5000 m lies outside the road section"),
     (["--no-overtaking", "300:200"], "the end X1 must lie after the sign X0"),
