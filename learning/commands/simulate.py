@@ -36,6 +36,8 @@ def _critic(spec: str):
 
     from stlkit.errors import UsageError
 
+    import math
+
     path, sep, weight = spec.rpartition(":") if ":" in spec else (spec, "", "")
     if not Path(path).exists():
         raise UsageError(f"--critic {spec!r}: no training run or checkpoint at {path}")
@@ -44,6 +46,8 @@ def _critic(spec: str):
             w = float(weight)
         except ValueError:
             raise UsageError(f"--critic {spec!r}: the weight {weight!r} is not a number") from None
+        if not (math.isfinite(w) and w >= 0):
+            raise UsageError(f"--critic {spec!r}: the weight must be a finite number of 0 or more, got {weight!r}")
     else:
         config = Path(path) / "config.json" if Path(path).is_dir() else Path(path).with_name("config.json")
         w = json.loads(config.read_text()).get("value_weight", 0.1) if config.is_file() else 0.1

@@ -212,7 +212,14 @@ def _compile_node(f: s.Formula, env: Env) -> Fn:
         case s.Compare(left, op, right):
             lhs, rhs = _expr(left, env), _expr(right, env)
             sub = (lambda a, b: a - b) if op in (">", ">=") else (lambda a, b: b - a)
-            return lambda ctx: _with_time(sub(lhs(ctx), rhs(ctx)), ctx, env)
+
+            def compare(ctx):
+                # inf - inf, 0 * inf, 0 / 0 are NaN (not observed) and overflow is inf, as documented:
+                # numpy need not warn about them.
+                with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+                    return _with_time(sub(lhs(ctx), rhs(ctx)), ctx, env)
+
+            return compare
         case s.Call():
             return _call(f, env)
         case s.Not(child):
@@ -268,11 +275,6 @@ def _expr(e: s.Expr, env: Env) -> Fn:
             a, b = _expr(left, env), _expr(right, env)
             ops = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}
             fn = ops[op]
-            if op == "/":
-                def divide(ctx):
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        return fn(a(ctx), b(ctx))
-                return divide
             return lambda ctx: fn(a(ctx), b(ctx))
         case s.Func(name, args):
             apply = FUNCTIONS[name].apply

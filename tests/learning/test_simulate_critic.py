@@ -47,7 +47,9 @@ def test_simulate_with_a_critic_writes_the_episode(capsys, run_dir, recording, t
 
 
 @pytest.mark.parametrize("spec, message", [("nowhere", "no training run or checkpoint"),
-                                           ("RUN:lots", "the weight 'lots' is not a number")])
+                                           ("RUN:lots", "the weight 'lots' is not a number"),
+                                           ("RUN:nan", "the weight must be a finite number of 0 or more"),
+                                           ("RUN:-inf", "the weight must be a finite number of 0 or more")])
 def test_bad_critic_is_one_line_and_exit_2(capsys, run_dir, recording, tmp_path, spec, message):
     code = main(["simulate", str(recording), "--critic", spec.replace("RUN", str(run_dir)), "--out",
                  str(tmp_path / "sim")])
