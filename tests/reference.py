@@ -143,7 +143,11 @@ class Reference:
                 window = range(max(t - b, 0), t - a + 1) if t - a >= 0 else range(0)
                 return self.window(f, [self.rho(c, u, env) for u in window], isinstance(f, s.Historically))
             case s.Previous(c):
-                return self.rho(c, t - 1, env) if t >= 1 else INF
+                if t == 0:
+                    return INF
+                before = self.rho(c, t - 1, env)
+                # Before the first observed sample of a stretch (a vehicle's first): nothing to read, as at t = 0.
+                return INF if math.isnan(before) and not math.isnan(self.rho(c, t, env)) else before
             case s.Next(c):
                 return self.rho(c, t + 1, env) if t + 1 <= T - 1 else INF
             case s.Until(lo, hi, l, r):
@@ -231,8 +235,21 @@ class Reference:
 
 
 def _nanmin2(a, b):
-    return math.nan if math.isnan(a) or math.isnan(b) else min(a, b)
+    """min; an unobserved (NaN) operand leaves the result to the other only when that one is
+    violated (< 0), which decides the conjunction whatever the unobserved one is."""
+    if math.isnan(a) and math.isnan(b):
+        return math.nan
+    if math.isnan(a) or math.isnan(b):
+        known = b if math.isnan(a) else a
+        return known if known < 0 else math.nan
+    return min(a, b)
 
 
 def _nanmax2(a, b):
-    return math.nan if math.isnan(a) or math.isnan(b) else max(a, b)
+    """max; an unobserved operand leaves the result to the other only when that one holds (>= 0)."""
+    if math.isnan(a) and math.isnan(b):
+        return math.nan
+    if math.isnan(a) or math.isnan(b):
+        known = b if math.isnan(a) else a
+        return known if known >= 0 else math.nan
+    return max(a, b)

@@ -236,7 +236,7 @@ def _compile_node(f: s.Formula, env: Env) -> Fn:
                              env.cut_off())
         case s.Previous(child):
             c = _compile(child, env)
-            return lambda ctx: w.shift(c(ctx), -1, np.inf)
+            return lambda ctx: _previous(c(ctx))
         case s.Next(child):
             c = _compile(child, env)
             last = env.cut_off()
@@ -248,6 +248,14 @@ def _compile_node(f: s.Formula, env: Env) -> Fn:
         case s.Forall() | s.Exists():
             return _quantifier(f, env)
     raise TypeError(f"not a formula: {f!r}")
+
+
+def _previous(x: np.ndarray) -> np.ndarray:
+    """P: the previous sample's value, and +inf where there is none: at t = 0, and where the
+    previous sample is not observed but this one is (a vehicle's first sample), by the same weak
+    convention."""
+    prev = w.shift(x, -1, np.inf)
+    return np.where(np.isnan(prev) & ~np.isnan(x), np.inf, prev)
 
 
 def _with_time(a, ctx: Context, env: Env) -> np.ndarray:
@@ -305,18 +313,37 @@ def _signal(name: str, var: int | None, env: Env) -> Fn:
     return derived
 
 
+def conjunction(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """min(x, y), where an unobserved (NaN) operand gives way to an operand that decides alone: a
+    violated one (< 0) makes the conjunction violated whatever the other is."""
+    out = np.minimum(x, y)  # NaN where either is
+    decided = np.fmin(x, y)  # the observed one where one is NaN
+    with np.errstate(invalid="ignore"):
+        np.copyto(out, decided, where=decided < 0)
+    return out
+
+
+def disjunction(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """max(x, y), where an unobserved operand gives way to a satisfied one (>= 0)."""
+    out = np.maximum(x, y)
+    decided = np.fmax(x, y)
+    with np.errstate(invalid="ignore"):
+        np.copyto(out, decided, where=decided >= 0)
+    return out
+
+
 def _binary(f: s.Formula, a: Fn, b: Fn) -> Fn:
     match f:
         case s.And():
-            return lambda ctx: np.minimum(a(ctx), b(ctx))
+            return lambda ctx: conjunction(a(ctx), b(ctx))
         case s.Or():
-            return lambda ctx: np.maximum(a(ctx), b(ctx))
+            return lambda ctx: disjunction(a(ctx), b(ctx))
         case s.Implies():
-            return lambda ctx: np.maximum(-a(ctx), b(ctx))
+            return lambda ctx: disjunction(-a(ctx), b(ctx))
         case s.Iff():
             def iff(ctx):
                 x, y = a(ctx), b(ctx)
-                return np.minimum(np.maximum(-x, y), np.maximum(-y, x))
+                return conjunction(disjunction(-x, y), disjunction(-y, x))
             return iff
     raise TypeError(f)
 
