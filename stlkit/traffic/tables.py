@@ -70,7 +70,33 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = (),
             bad = ~np.isfinite(a) | ((a != np.round(a)) if kind == "int" else False)
             checks.append((c, bad, _raw_problem(path, c, kind)))
     require(path, df, keys, checks)
-    return df.astype({c: np.int64 for c, kind in columns.items() if kind == "int"})
+    out = df.astype({c: np.int64 for c, kind in columns.items() if kind == "int"})
+    for c, kind in columns.items():
+        if kind == "int":  # a float64 holds whole numbers exactly only up to 2^53: read larger ones again
+            large = np.flatnonzero(np.abs(df[c].to_numpy()) >= 2.0 ** 53)
+            if len(large):
+                out[c] = _exact_ints(path, df, keys, c, large, out[c].to_numpy())
+    return out
+
+
+def _exact_ints(path: Path, df: pd.DataFrame, keys: Sequence[str], column: str, rows: np.ndarray,
+                values: np.ndarray) -> np.ndarray:
+    """`values` with the given rows read again from the file's text, exactly, as int64."""
+    tokens = pd.read_csv(path, usecols=[column], dtype=str, keep_default_na=False, skip_blank_lines=False,
+                         encoding="utf-8-sig")[column].to_numpy()
+    values = values.copy()
+    bad = np.zeros(len(df), dtype=bool)
+    problems: dict[int, str] = {}
+    for i in rows:  # only the rows beyond 2^53, on the way to an error or to exact values
+        token = str(tokens[i]).strip()
+        if not re.fullmatch(r"[+-]?\d+", token):
+            bad[i], problems[i] = True, f"expected a whole number written in digits, got {token!r}"
+        elif not -2**63 <= int(token) < 2**63:
+            bad[i], problems[i] = True, f"{token} lies outside the 64-bit range of whole numbers (±9.2e18)"
+        else:
+            values[i] = int(token)
+    require(path, df, [k for k in keys if k != column], [(column, bad, problems.get)])
+    return values
 
 
 Check = tuple[str, np.ndarray, Callable[[int], str]]  # (column, bad rows (R,), problem of row i)
@@ -178,6 +204,8 @@ def _problem(token: str, kind: str) -> str:
     if kind == "number?":
         return f"expected a number or nothing, got {token!r}"
     try:
+        if "_" in token:  # Python's float reads 1_000; a CSV cell does not
+            raise ValueError(token)
         value = float(token)
     except ValueError:
         return f"expected {'a whole' if kind == 'int' else 'a'} number, got {token!r}"

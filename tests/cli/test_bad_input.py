@@ -80,3 +80,39 @@ def test_params_and_numbers_must_be_finite(capsys, tmp_path):
     rules.write_text('rule A "a" (x):\n    G(1e999 > speed)\n')
     code, _, err = run(capsys, "check", tmp_path, "--rules", rules)
     assert code == 2 and "huge.stl:2:7: the number 1e999 is too large to be represented" in err
+
+
+@pytest.fixture
+def two_cars(tmp_path):
+    import numpy as np
+
+    from stlkit.testing import scenario_of
+    from stlkit.traffic.plaincsv import write_plain
+
+    t = np.arange(3) * 0.1
+    path = tmp_path / "ids.csv"
+    write_plain(scenario_of({1: {"x": 20 * t, "y": 1.75, "vx": 20.0}, 2: {"x": 50 + 20 * t, "y": 1.75, "vx": 20.0}},
+                            0.1), path)
+    return path
+
+
+def _with_id(path, new_id: str):
+    lines = path.read_text().split("\n")
+    lines = [line.replace(",2,", f",{new_id},", 1) if line.split(",")[1:2] == ["2"] else line for line in lines]
+    path.write_text("\n".join(lines))
+
+
+def test_ids_beyond_2_to_the_53_are_read_exactly(capsys, two_cars):
+    _with_id(two_cars, "9007199254740993")  # 2^53 + 1: a float64 would read 2^53
+    code, out, _ = run(capsys, "check", two_cars, "--format", "csv")
+    assert {line.split(",")[2] for line in out.splitlines()[1:]} == {"1", "9007199254740993"}
+
+
+@pytest.mark.parametrize("token, message", [
+    ("99999999999999999999999", "row 5 (frame 0): column 'id': 99999999999999999999999 lies outside the 64-bit range"),
+    ("1_000", "row 5 (frame 0, id 1_000): column 'id': expected a whole number, got '1_000'"),
+])
+def test_ids_that_are_no_int64_are_located_errors(capsys, two_cars, token, message):
+    _with_id(two_cars, token)
+    code, _, err = run(capsys, "check", two_cars)
+    assert code == 2 and "ids.csv: " + message in err
