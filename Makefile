@@ -7,7 +7,8 @@ BIN    := $(VENV)/bin
 TORCH_INDEX_URL ?=
 TORCH_INDEX := $(if $(TORCH_INDEX_URL),--index-url $(TORCH_INDEX_URL),)
 
-.PHONY: demo test bench install lint clean
+.PHONY: demo test test-fast bench install lint clean
+PYTEST := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -p no:cacheprovider -n auto
 
 $(BIN)/stlkit: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,8 +23,12 @@ install: $(BIN)/stlkit
 demo: install
 	bash scripts/demo.sh
 
+# One torch thread per test process: with two threads on busy shared cores torch slows down many times.
 test: install lint
-	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -p no:cacheprovider
+	$(PYTEST)
+
+test-fast: install
+	$(PYTEST) -m "not slow"
 
 # The layers of docs/architecture.md, as import-linter contracts (pyproject.toml): a violation fails.
 lint: install

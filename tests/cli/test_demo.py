@@ -1,8 +1,11 @@
 """`stlkit demo` end to end with one held-out episode per planner (about 20 s)."""
 
+import pytest
+
 from stlkit.cli import main
 
 
+@pytest.mark.slow
 def test_demo_checks_a_recording_compares_the_planners_and_draws(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--episodes", "1"]) == 0
     out = capsys.readouterr().out

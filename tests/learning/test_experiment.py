@@ -25,6 +25,7 @@ def tiny(tmp_path_factory):
     return out, results, lines
 
 
+@pytest.mark.slow
 def test_tiny_experiment_writes_results_and_figures(tiny):
     out, results, lines = tiny
     on_disk = json.loads((out / "results.json").read_text())
@@ -58,6 +59,7 @@ def test_tiny_experiment_writes_results_and_figures(tiny):
     assert any("phase R_I6" in line for line in lines)
 
 
+@pytest.mark.slow
 def test_a_finished_experiment_reruns_without_training_and_ships(tiny, tmp_path):
     from stlkit.learning.agent import load_critic_cost
     from stlkit.learning.experiment import ExperimentConfig, run, ship

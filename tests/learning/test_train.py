@@ -92,6 +92,7 @@ def test_corrupt_foreign_and_missing_checkpoints_are_refused(traffic, tmp_path):
         train(Args(steps=64, out=tmp_path / "empty", resume=True, **SMALL), traffic, progress=False)
 
 
+@pytest.mark.slow
 def test_a_toy_value_that_the_state_explains_is_learnt_quickly(tmp_path):
     # Paid 1 per 10 m of advance and undiscounted, the return is the distance still to go to the
     # goal / 10 m, which the critic reads off the goal-distance feature. Light traffic, so that no
