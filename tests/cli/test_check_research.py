@@ -232,3 +232,24 @@ def test_tracks_meta_columns_are_signals_constant_over_a_vehicle(capsys, highd, 
         assert set(r["trace"]) == {1.0 - meta.loc[r["ego"], "numLaneChanges"]}
         assert r["satisfied"] == (meta.loc[r["ego"], "numLaneChanges"] <= 1)
     assert code == (1 if (meta["numLaneChanges"] > 1).any() else 0)
+
+
+def test_reports_follow_the_shipped_json_schema(capsys, highd, own, tmp_path):
+    import jsonschema
+
+    from stlkit.traffic.report import schema_path
+
+    schema = json.loads(schema_path().read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    code, out, _ = run(capsys, "check", highd, "--rules", own, "--format", "json", "--trace", "--explain")
+    jsonschema.validate(json.loads(out), schema)
+    folder = tmp_path / "two"
+    folder.mkdir()
+    for name in ("01_tracks.csv", "01_tracksMeta.csv", "01_recordingMeta.csv"):
+        (folder / name).write_bytes((highd.parent / name).read_bytes())
+        (folder / name.replace("01", "02")).write_bytes((highd.parent / name).read_bytes())
+    code, out, _ = run(capsys, "check", folder, "--format", "json", "--explain")
+    doc = json.loads(out)
+    jsonschema.validate(doc, schema)
+    assert len(doc["recordings"]) == 2
+    assert doc["totals"]["R_G1"]["checked"] == sum(r["totals"]["R_G1"]["checked"] for r in doc["recordings"])
