@@ -317,6 +317,8 @@ def conjunction(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """min(x, y), where an unobserved (NaN) operand gives way to an operand that decides alone: a
     violated one (< 0) makes the conjunction violated whatever the other is."""
     out = np.minimum(x, y)  # NaN where either is
+    if _observed(out):
+        return out
     decided = np.fmin(x, y)  # the observed one where one is NaN
     with np.errstate(invalid="ignore"):
         np.copyto(out, decided, where=decided < 0)
@@ -326,10 +328,19 @@ def conjunction(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def disjunction(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """max(x, y), where an unobserved operand gives way to a satisfied one (>= 0)."""
     out = np.maximum(x, y)
+    if _observed(out):
+        return out
     decided = np.fmax(x, y)
     with np.errstate(invalid="ignore"):
         np.copyto(out, decided, where=decided >= 0)
     return out
+
+
+def _observed(a: np.ndarray) -> bool:
+    """Whether `a` holds no NaN, by one fast sum (a NaN sum may also come from inf - inf: then the
+    careful path runs, with the same result)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return not np.isnan(np.add.reduce(a, axis=None))
 
 
 def _binary(f: s.Formula, a: Fn, b: Fn) -> Fn:
