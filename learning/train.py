@@ -182,6 +182,21 @@ def plot_curves(run: Path) -> Path:
     return run / "curves.png"
 
 
+def lock_run(run: Path):
+    """An exclusive lock on a run folder, so that two trainers never write one run; the open file
+    holds it until the process ends (or the file is closed)."""
+    import fcntl
+
+    handle = open(run / ".lock", "a+")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        raise UsageError(f"{run}: another stlkit train is writing this run; wait for it, or choose another "
+                         "--out") from None
+    return handle
+
+
 def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
           reward: Reward | None = None) -> Path:
     """Run (or resume) a training run; returns its folder.
@@ -203,14 +218,19 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     critic = Critic(value_scale=args.value_scale)
     optimizer = make_optimizer(critic, args.lr, args.weight_decay)
 
-    if args.resume:
-        if not (run / "checkpoint.pt").exists():
-            raise UsageError(f"{run}: no checkpoint.pt to resume from; start the run without --resume")
+    # The input first: a run folder is made only for a run that can start.
+    traffic = scenarios if scenarios is not None else (
+        read_traffic(args.scenarios) if args.scenarios is not None else training_traffic(args.seed))
+    run.mkdir(parents=True, exist_ok=True)
+    lock = lock_run(run)  # held until the run ends
+    for stale in run.glob(".*.tmp*"):  # what a killed process was writing
+        stale.unlink(missing_ok=True)
+    started = (run / "checkpoint.pt").exists()
+    if args.resume and started:
         step = resume_from(run, config, critic, optimizer, rng)
-    else:
-        if (run / "checkpoint.pt").exists() or (run / "metrics.csv").exists():
-            raise UsageError(f"{run} already holds a run: --resume continues it, or choose another --out")
-        run.mkdir(parents=True, exist_ok=True)
+    elif started:
+        raise UsageError(f"{run} already holds a run: --resume continues it, or choose another --out")
+    else:  # nothing to resume (a run stopped before its first checkpoint): start afresh
         write_metrics(run / "metrics.csv", [])
         step = 0
     write_text(run / "config.json", json.dumps(config, indent=2) + "\n")
@@ -219,8 +239,6 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     # current critic as a value cost. The critic is the same object the optimizer updates.
     value = CriticCost(critic, POINTS, "mean", name=f"value_{args.rule}")
     planner = baseline(PlannerConfig(level=args.level), critics=[(value, args.value_weight)])
-    traffic = scenarios if scenarios is not None else (
-        read_traffic(args.scenarios) if args.scenarios is not None else training_traffic(args.seed))
     env = ReplayEnv(traffic, planner, EnvConfig(time_limit=args.time_limit, rules=(args.rule,)),
                     rules=load_rules(args.rules) if args.rules is not None else None)
 
@@ -297,5 +315,6 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
 
     save_checkpoint(run / "critic.pt", critic, step=step, config=config, rng=rng_state(rng))
     plot_curves(run)
+    lock.close()
     return run
 

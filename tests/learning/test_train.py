@@ -88,8 +88,35 @@ def test_corrupt_foreign_and_missing_checkpoints_are_refused(traffic, tmp_path):
     torch.save({"state_dict": {}}, run / "checkpoint.pt")
     with pytest.raises(DataError, match="not an stlkit critic checkpoint"):
         train(Args(steps=64, out=run, resume=True, **SMALL), traffic, progress=False)
-    with pytest.raises(UsageError, match="no checkpoint.pt to resume"):
-        train(Args(steps=64, out=tmp_path / "empty", resume=True, **SMALL), traffic, progress=False)
+
+
+def test_a_run_that_never_reached_a_checkpoint_starts_afresh(traffic, tmp_path):
+    # Killed before its first checkpoint: metrics.csv, config.json and a half-written checkpoint.
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.csv").write_text("step\n")
+    (run / ".checkpoint.pt.123.tmp").write_bytes(b"half")
+    for resume in (True, False):
+        train(Args(steps=32, out=run, resume=resume, **SMALL), traffic, progress=False)
+        assert [r["step"] for r in metrics(run)] == ["32"]
+        assert not list(run.glob(".*.tmp*"))
+        (run / "checkpoint.pt").unlink()
+
+
+def test_bad_scenarios_make_no_run_folder(tmp_path):
+    with pytest.raises(UsageError):
+        train(Args(steps=32, out=tmp_path / "run", scenarios=tmp_path, **SMALL), progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_run_folder_is_written_by_one_trainer_at_a_time(tmp_path):
+    from stlkit.learning.train import lock_run
+
+    held = lock_run(tmp_path)
+    with pytest.raises(UsageError, match="another stlkit train is writing this run"):
+        lock_run(tmp_path)
+    held.close()
+    lock_run(tmp_path).close()  # free again
 
 
 @pytest.mark.slow
