@@ -32,11 +32,10 @@ def add_arguments(p) -> None:
 def _critic(spec: str):
     """(critic cost, weight) from RUN_DIR[:WEIGHT]."""
     import json
+    import math
     from pathlib import Path
 
     from stlkit.errors import UsageError
-
-    import math
 
     path, sep, weight = spec.rpartition(":") if ":" in spec else (spec, "", "")
     if not Path(path).exists():
