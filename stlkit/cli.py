@@ -69,6 +69,9 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    # Rule files nest formulas as deep as their authors write them; Python 3.11 keeps deep Python
+    # recursion off the C stack, so a higher limit is safe, and what still exceeds it is an error.
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 20000))
     try:
         missing = _missing(args._module)
         if missing:
@@ -76,6 +79,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except StlError as err:
         print(f"stlkit {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print(f"stlkit {args.command}: error: the input nests too deeply to be read (a formula with many "
+              "thousands of operators inside each other?)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"stlkit {args.command}: interrupted", file=sys.stderr)

@@ -38,9 +38,9 @@ def add_arguments(p) -> None:
 
 
 def parse_params(items) -> dict:
-    from stlkit.errors import UsageError
-
     import math
+
+    from stlkit.errors import UsageError
 
     out = {}
     for item in items:
@@ -73,6 +73,7 @@ def parse_signs(items) -> list:
 
 def run(args) -> int:
     import json
+    import os
     import sys
     from concurrent.futures import ProcessPoolExecutor
 
@@ -81,14 +82,16 @@ def run(args) -> int:
     from stlkit.traffic.recordings import recording_files
     from stlkit.traffic.report import document, provenance, rows
 
-    import os
-
     cores = os.cpu_count() or 1
     if args.jobs < 1:
         raise UsageError(f"--jobs must be at least 1, got {args.jobs}")
     if args.jobs > cores:  # more workers than cores only cost memory
         print(f"stlkit check: --jobs {args.jobs}: using the {cores} cores of this machine", file=sys.stderr)
         args.jobs = cores
+    if args.plot:
+        from stlkit.traffic.files import check_output
+
+        check_output(args.plot, "--plot", (".png", ".pdf", ".svg", ".jpg", ".jpeg"))
     if args.top < 0:
         raise UsageError(f"--top must be a number of violations, 0 or more, got {args.top}")
     files = [str(f) for f in recording_files(args.path)]

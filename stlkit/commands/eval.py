@@ -30,7 +30,10 @@ def run(args) -> int:
     from stlkit.errors import DataError, UsageError
     from stlkit.lang.compile import compile_formula
     from stlkit.lang.registry import Registry
+    from stlkit.traffic.files import check_output, replacing
 
+    if args.out:
+        check_output(args.out, "--out", (".csv",))
     if args.dt is not None and not (args.dt > 0 and math.isfinite(args.dt)):
         raise UsageError(f"--dt must be a positive number of seconds, got {args.dt}")
     try:
@@ -87,8 +90,6 @@ def run(args) -> int:
     rho = evaluator(signals)
     out = pd.DataFrame({"t": times if times is not None else np.arange(len(rho)) * dt, "robustness": rho})
     if args.out:
-        from stlkit.traffic.files import replacing
-
         with replacing(args.out) as tmp:
             out.to_csv(tmp, index=False)
         print(f"wrote {len(rho)} samples to {args.out}; robustness at t=0: {rho[0]:.6g}")

@@ -52,7 +52,10 @@ def run(args) -> int:
     if taken and not args.force:
         raise UsageError(f"OUT_DIR {str(out)!r} already holds {', '.join(taken[:3])}"
                          f"{' …' if len(taken) > 3 else ''}; --force replaces them")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"OUT_DIR {str(out)!r}: cannot make the folder: {err.strerror}") from None
     bar = _progress(args.recordings * 2 * (WARM_UP + config.duration), quiet=args.quiet or not sys.stderr.isatty())
     try:
         for k in range(1, args.recordings + 1):

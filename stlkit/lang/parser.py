@@ -272,13 +272,21 @@ def _syntax_error(err: UnexpectedInput, text: str, file: str | None, start: str)
 
 
 def _parse(text: str, start: str, file: str | None) -> Any:
+    too_deep = StlSyntaxError("the text nests too deeply to be read (thousands of operators inside each other); "
+                              "split it with defs", file=file, line=1, column=1, text=text)
     try:
         tree = _lark().parse(text, start=start)
     except UnexpectedInput as err:
         raise _syntax_error(err, text, file, start) from None
+    except RecursionError:
+        raise too_deep from None
     try:
         return _ToAst().transform(tree)
+    except RecursionError:
+        raise too_deep from None
     except VisitError as err:  # a node was built from parts that do not fit (a formula in arithmetic, ...)
+        if isinstance(err.orig_exc, RecursionError):
+            raise too_deep from None
         if isinstance(err.orig_exc, StlError):
             raise err.orig_exc.located(file=file, text=text) from None
         raise StlSyntaxError(str(err.orig_exc), file=file, text=text) from None

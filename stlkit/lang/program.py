@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
-from stlkit.errors import RuleBookError, StlError, StlNameError
+from stlkit.errors import RuleBookError, StlError, StlNameError, StlTypeError
 from stlkit.lang import syntax as s
 from stlkit.lang.compile import Evaluator, compile_formula
 from stlkit.lang.parser import parse_declarations
@@ -72,9 +72,9 @@ class RuleSet:
         names = self.names(registry, signals=signals)
         errors = []
         for d in self.defs.values():
-            errors += self._locate(def_errors(d, names), d.name)
+            errors += self._locate(_shallow(d, lambda: def_errors(d, names)), d.name)
         for r in self.rules.values():
-            errors += self._locate(formula_errors(r.body, names), r.name)
+            errors += self._locate(_shallow(r, lambda: formula_errors(r.body, names)), r.name)
         order = {f: i for i, f in enumerate(self.files)}
         errors.sort(key=lambda e: (order.get(e.file, len(order)), e.line or 0, e.column or 0))
         raise_all(errors)
@@ -133,6 +133,17 @@ class RuleSet:
         decls = list(self.params.values()) + list(self.defs.values()) + list(self.rules.values())
         text = [s.unparse_decl(d) for d in decls] + [str(b) for b in self.rulebooks.values()]
         return "\n".join(text) + "\n"
+
+
+def _shallow(decl, check) -> list[StlError]:
+    """The errors `check` finds in a declaration, or one error when it nests too deeply for Python
+    to walk (hundreds of operators inside each other)."""
+    try:
+        return check()
+    except RecursionError:
+        span = decl.span
+        return [StlTypeError(f"{decl.name} nests too deeply to be checked; split it into defs",
+                             line=span and span.line, column=span and span.column)]
 
 
 def judged_body(f: s.Formula) -> s.Formula:

@@ -11,7 +11,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["replacing", "write_text"]
+from stlkit.errors import UsageError
+
+__all__ = ["replacing", "write_text", "check_output"]
 
 
 @contextmanager
@@ -32,3 +34,15 @@ def write_text(path: str | Path, text: str) -> None:
     """`Path.write_text`, atomically."""
     with replacing(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+def check_output(path: str, option: str, suffixes: tuple[str, ...] | None = None) -> None:
+    """Refuse an output path before any work: a missing folder, a folder given as the file, or a
+    format the writer does not know."""
+    out = Path(path)
+    if out.is_dir():
+        raise UsageError(f"{option} {path}: a folder; give a file name")
+    if not out.parent.is_dir():
+        raise UsageError(f"{option} {path}: the folder {str(out.parent)!r} does not exist")
+    if suffixes and out.suffix.lower() not in suffixes:
+        raise UsageError(f"{option} {path}: expected a file ending in {', '.join(suffixes)}")

@@ -122,7 +122,11 @@ def _read_sidecar(path: Path, csv: Path) -> tuple[Road, float, dict[str, Any]]:
     """The road, the sample period [s] and the free-form source of a sidecar file."""
     if not path.is_file():
         raise DataError(f"missing file: the road of {csv.name} belongs in {path.name} beside it", file=str(path))
-    text = path.read_text()
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise DataError(f"not UTF-8 text (byte 0x{err.object[err.start]:02x} at offset {err.start}); expected "
+                        "a JSON road description", file=str(path)) from None
     if not text.strip():
         raise DataError("the file is empty", file=str(path))
     try:
@@ -130,6 +134,8 @@ def _read_sidecar(path: Path, csv: Path) -> tuple[Road, float, dict[str, Any]]:
     except json.JSONDecodeError as err:
         raise DataError(f"not valid JSON: {err.msg}", file=str(path), line=err.lineno, column=err.colno,
                         text=text) from None
+    except RecursionError:
+        raise DataError("the JSON nests too deeply to be a road description", file=str(path)) from None
 
     def fail(message: str) -> DataError:
         return DataError(message, file=str(path))
@@ -162,6 +168,8 @@ def _read_sidecar(path: Path, csv: Path) -> tuple[Road, float, dict[str, Any]]:
                        f"[m]}}, got {s!r}")
     if not isinstance(source, dict):
         raise fail(f"key 'source': expected an object, got {source!r}")
+    if not isinstance(source.get("recording_meta", {}), dict):
+        raise fail(f"key 'source', 'recording_meta': expected an object, got {source['recording_meta']!r}")
     road = Road(tuple(float(b) for b in bounds), float(x_range[0]), float(x_range[1]),
                 tuple(Sign(s["kind"], float(s["x"])) for s in signs), None if limit is None else float(limit))
     return road, float(dt), source

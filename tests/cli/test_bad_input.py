@@ -1,9 +1,14 @@
 """Nothing lost, nothing silently wrong: refusals that keep earlier outputs, and bounds on input."""
 
+from pathlib import Path
+
 import pytest
 
 from stlkit.cli import main
 from stlkit.traffic.files import replacing
+
+
+SIGNALS = Path(__file__).resolve().parents[2] / "examples" / "signals.csv"
 
 
 def run(capsys, *argv):
@@ -116,3 +121,54 @@ def test_ids_that_are_no_int64_are_located_errors(capsys, two_cars, token, messa
     _with_id(two_cars, token)
     code, _, err = run(capsys, "check", two_cars)
     assert code == 2 and "ids.csv: " + message in err
+
+
+def _corpus(tmp_path, plain):
+    """(argv, what the one-line error must say) for broken inputs of every kind."""
+    road = '{"dt": 0.1, "lane_bounds": [0, 3.5], "x_range": [0, 100]%s}'
+    files = {}
+
+    def recording(name, csv: bytes, sidecar: str):
+        (tmp_path / f"{name}.csv").write_bytes(csv)
+        (tmp_path / f"{name}.road.json").write_text(sidecar)
+        files[name] = tmp_path / f"{name}.csv"
+
+    good = plain.read_bytes()
+    recording("binary", b"\xff\xfe\x00 not text", road % "")
+    recording("deep", good, road % (', "source": ' + "[" * 100000 + "]" * 100000))
+    recording("meta5", good, road % ', "source": {"recording_meta": 5}')
+    recording("dt0", good, '{"dt": 1e400, "lane_bounds": [0, 3.5], "x_range": [0, 100]}')
+    rules = {"nested": 'rule A "a" (x):\n    G(' + "!" * 30000 + "(speed > 0))\n",
+             "chain": 'rule A "a" (x):\n    G(' + " & ".join(f"speed > {i}" for i in range(30000)) + ")\n"}
+    for name, text in rules.items():
+        (tmp_path / f"{name}.stl").write_text(text)
+    (tmp_path / "afile").write_text("")
+    return [
+        (["check", files["binary"]], "binary.csv: not UTF-8 text"),
+        (["check", files["deep"]], "deep.road.json: the JSON nests too deeply"),
+        (["check", files["meta5"]], "meta5.road.json: key 'source', 'recording_meta': expected an object"),
+        (["check", files["dt0"]], "dt0.road.json: key 'dt': expected a positive number"),
+        (["check", plain, "--rules", tmp_path / "nested.stl"], "nested.stl:1:1: the text nests too deeply"),
+        (["check", plain, "--rules", tmp_path / "chain.stl"], "chain.stl:1:1: the text nests too deeply"),
+        (["check", plain, "--plot", tmp_path / "out.xyz"], "--plot"),
+        (["check", plain, "--plot", tmp_path / "missing" / "out.png"], "does not exist"),
+        (["check", plain, "--rule", "R_G9"], "unknown rule 'R_G9'"),
+        (["check", plain, "--plugin", tmp_path / "nope.py"], "nope.py"),
+        (["check", tmp_path / "nope.csv"], "nope.csv"),
+        (["parse", "/dev/zero"], "/dev/zero: not a rule file"),
+        (["eval", "speed > 0", SIGNALS, "--out", tmp_path / "missing" / "x.csv"], "does not exist"),
+        (["generate", tmp_path / "afile" / "sub", "--duration", "2"], "cannot make the folder"),
+    ]
+
+
+def test_every_broken_input_is_one_located_line_and_leaves_outputs_alone(capsys, tmp_path, two_cars):
+    out = tmp_path / "outputs"
+    out.mkdir()
+    (out / "kept.csv").write_text("earlier output\n")
+    for argv, message in _corpus(out, two_cars):
+        code, stdout, err = run(capsys, *argv)
+        assert code == 2, (argv, err)
+        assert err.startswith(f"stlkit {argv[0]}: error: ") and message in err.splitlines()[0], (argv, err)
+        assert "Traceback" not in err and stdout == "", (argv, err)
+    assert (out / "kept.csv").read_text() == "earlier output\n"
+    assert not list(out.glob(".*.tmp*"))
