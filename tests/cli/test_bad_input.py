@@ -7,7 +7,6 @@ import pytest
 from stlkit.cli import main
 from stlkit.traffic.files import replacing
 
-
 SIGNALS = Path(__file__).resolve().parents[2] / "examples" / "signals.csv"
 
 
