@@ -196,7 +196,7 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
     direction = vm["drivingDirection"].to_numpy()  # (N,)
     layout = Layout(upper, lower, _section(cols, np.repeat(direction, count)))
     present = [d for d in (1, 2) if (direction == d).any()]
-    speed = None if meta["speedLimit"] < 0 else float(meta["speedLimit"])
+    speed = None if meta["speedLimit"] <= 0 else float(meta["speedLimit"])  # highD writes -1 for none; 0 is none too
     scenarios = []
     for d in present:  # one pass per driving direction
         vehicles = direction == d  # (N,)

@@ -495,3 +495,16 @@ def test_trailing_blank_lines_are_ignored_but_inner_ones_are_not(tmp_path):
     lines = text.split("\n")
     tracks.write_text("\n".join(lines[:5] + [""] + lines[5:]))
     assert error(tracks).message == "row 6: column 'frame': missing value"
+
+
+@pytest.mark.parametrize("limit", [-1.0, 0.0])
+def test_a_speed_limit_of_none_or_zero_is_no_limit_and_round_trips_through_the_plain_csv(tmp_path, limit):
+    from stlkit.traffic.plaincsv import read_plain, write_plain
+
+    tables = highd_tables()
+    tables["recordingMeta"]["speedLimit"] = limit
+    for scenario in read_recording(write_highd(tmp_path, tables)):
+        assert scenario.road.speed_limit is None
+        path = tmp_path / f"direction{scenario.source['direction']}.csv"
+        write_plain(scenario, path)  # what the project writes (an episode, a conversion) it reads
+        assert read_plain(path).road.speed_limit is None
