@@ -29,6 +29,7 @@ class RuleBook:
 
     name: str
     ranks: tuple[tuple[str, ...], ...]
+    span: s.Span | None = field(default=None, compare=False, repr=False)  # where it was declared
 
     @property
     def rules(self) -> tuple[str, ...]:
@@ -191,7 +192,12 @@ def _load_file(given: Path, rs: RuleSet, stack: tuple[Path, ...]) -> None:
 
         match decl:
             case s.Include(target):
-                _load_file(given.parent / target, rs, stack + (path,))
+                try:
+                    _load_file(given.parent / target, rs, stack + (path,))
+                except StlError as err:
+                    if err.line is not None:  # an error inside the included file, located there
+                        raise
+                    raise fail(f"include {target!r}: {err.message}", cls=type(err)) from None
                 continue
             case s.Param(name, value):
                 table = rs.params
@@ -220,7 +226,7 @@ def _rulebook(decl: s.RuleBookDecl, fail) -> RuleBook:
                 raise fail(f"rule book {decl.name} has a cycle: {rule} appears {how}, so it would rank "
                            "above itself", cls=RuleBookError)
             seen[rule] = i
-    return RuleBook(decl.name, decl.ranks)
+    return RuleBook(decl.name, decl.ranks, decl.span)
 
 
 def _check_rulebooks(rs: RuleSet) -> None:
@@ -228,8 +234,10 @@ def _check_rulebooks(rs: RuleSet) -> None:
         for rule in book.rules:
             if rule not in rs.rules:
                 file = rs.origin[book.name]
+                span = book.span
                 raise RuleBookError(f"rule book {book.name} names unknown rule {rule!r}"
-                                    f"{suggest(rule, rs.rules)}", file=file)
+                                    f"{suggest(rule, rs.rules)}", file=file, line=span and span.line,
+                                    column=span and span.column, text=_read(file))
 
 
 def load_rules(paths: str | Path | Sequence[str | Path], registry: Registry | None = None,

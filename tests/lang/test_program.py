@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from stlkit.errors import RuleBookError, StlNameError, StlTypeError
+from stlkit.errors import RuleBookError, StlError, StlNameError, StlTypeError
 from stlkit.lang.compile import compile_formula
 from stlkit.lang.program import load_rules
 from stlkit.lang.registry import Registry, Trace
@@ -90,7 +90,8 @@ def test_include_cycle_is_refused(tmp_path):
 
 def test_missing_include_names_the_file(tmp_path):
     err = error_of(tmp_path, 'include "nope.stl"\n')
-    assert "rule file not found" in err.message and err.file.endswith("nope.stl")
+    assert err.message == "include 'nope.stl': rule file not found" and err.file.endswith("r.stl")
+    assert (err.line, err.column) == (1, 1)  # at the include
 
 
 @pytest.mark.parametrize("text, message, line, column, cls", [
@@ -109,7 +110,7 @@ def test_missing_include_names_the_file(tmp_path):
     ('rule R "t" (l): slow(ego)\nrule R "u" (l): slow(ego)', "'R' is declared twice", 2, 1, StlNameError),
     ('def d(x) := e(x)\ndef e(x) := d(x)\nrule R "t" (l): d(ego)', "def d is recursive: d -> e -> d", 1, 1,
      StlNameError),
-    ('rule R "t" (l): slow(ego)\nrulebook b: R > Q', "rule book b names unknown rule 'Q'", None, None,
+    ('rule R "t" (l): slow(ego)\nrulebook b: R > Q', "rule book b names unknown rule 'Q'", 2, 1,
      RuleBookError),
     ('rule R "t" (l): slow(ego)\nrule Q "t" (l): slow(ego)\nrulebook b: R > Q > R', "has a cycle: R appears at rank 1 "
      "and at rank 3", 3, 1, RuleBookError),
@@ -163,3 +164,19 @@ def test_several_paths_combine_into_one_rule_set(tmp_path):
     clash = write(tmp_path, "clash.stl", 'rule R_G1 "Again" (law): G(speed < 30)\n')
     with pytest.raises(StlNameError, match="'R_G1' is declared twice"):
         load_rules([builtin_rules_dir(), clash])
+
+
+@pytest.mark.parametrize("files, where, message", [
+    ({"main.stl": 'include "missing.stl"\n'}, "main.stl:1:1", "include 'missing.stl': rule file not found"),
+    ({"main.stl": 'param p = 1\ninclude "b.stl"\n', "b.stl": 'include "main.stl"\n'}, "b.stl:1:1",
+     "include 'main.stl': include cycle: main.stl -> b.stl -> main.stl"),
+    ({"main.stl": 'rule A "a" (x):\n    G(speed > 0)\n\nrulebook book: A > Bee\n'}, "main.stl:4:1",
+     "rule book book names unknown rule 'Bee'"),
+])
+def test_include_and_rule_book_errors_point_at_their_line(tmp_path, monkeypatch, files, where, message):
+    monkeypatch.chdir(tmp_path)
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    with pytest.raises(StlError) as info:
+        load_rules("main.stl", registry=registry())
+    assert str(info.value).startswith(f"{where}: {message}")
