@@ -36,16 +36,21 @@ def vehicle_signals(channel: Callable[[str], np.ndarray], length: np.ndarray, wi
     def size(a: np.ndarray) -> Callable[[], np.ndarray]:
         return lambda: np.where(present, a[:, None], np.nan)
 
+    boxes: list[tuple[np.ndarray, np.ndarray]] = []  # hx and hy come from one computation
+
     def half(axis: int) -> Callable[[], np.ndarray]:
         def make():
-            hx_hy = extents(length[:, None], width[:, None], channel("heading") if rotated else None)
-            return np.where(present, np.broadcast_to(hx_hy[axis], shape), np.nan)
+            if not boxes:
+                heading = signals["heading"] if rotated else None  # the cached channel
+                boxes.append(extents(length[:, None], width[:, None], heading))
+            return np.where(present, np.broadcast_to(boxes[0][axis], shape), np.nan)
         return make
 
     makers: dict[str, Callable[[], np.ndarray]] = {name: (lambda name=name: channel(name)) for name in CHANNELS}
     makers.update(length=size(length), width=size(width), hx=half(0), hy=half(1))
     makers.update({name: make for name, make in columns.items() if name not in makers})
-    return LazySignals(makers, shape)
+    signals = LazySignals(makers, shape)
+    return signals
 
 
 def dense_signals(d: Dense, rotated: bool = False) -> LazySignals:
