@@ -40,17 +40,15 @@ def vehicle_signals(channel: Callable[[str], np.ndarray], length: np.ndarray, wi
 
     def half(axis: int) -> Callable[[], np.ndarray]:
         def make():
-            if not boxes:
-                heading = signals["heading"] if rotated else None  # the cached channel
-                boxes.append(extents(length[:, None], width[:, None], heading))
+            if not boxes:  # (no reference to the signals themselves: a cycle would keep every ego's arrays)
+                boxes.append(extents(length[:, None], width[:, None], channel("heading") if rotated else None))
             return np.where(present, np.broadcast_to(boxes[0][axis], shape), np.nan)
         return make
 
     makers: dict[str, Callable[[], np.ndarray]] = {name: (lambda name=name: channel(name)) for name in CHANNELS}
     makers.update(length=size(length), width=size(width), hx=half(0), hy=half(1))
     makers.update({name: make for name, make in columns.items() if name not in makers})
-    signals = LazySignals(makers, shape)
-    return signals
+    return LazySignals(makers, shape)
 
 
 def dense_signals(d: Dense, rotated: bool = False) -> LazySignals:
