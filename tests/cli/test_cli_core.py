@@ -81,3 +81,25 @@ def test_help_imports_no_torch_or_matplotlib():
     probe = subprocess.run([sys.executable, "-c", "import stlkit, sys; print('torch' in sys.modules, "
                             "'matplotlib' in sys.modules)"], capture_output=True, text=True)
     assert probe.stdout.strip() == "False False"
+
+
+def test_parse_checks_rules_against_plugins_and_the_inputs_columns(capsys, tmp_path):
+    ttc = str(EXAMPLES / "ttc.stl")
+    assert main(["parse", ttc]) == 2 and "unknown predicate 'ttc_at_least'" in capsys.readouterr().err
+    assert main(["parse", ttc, "--plugin", str(EXAMPLES / "ttc_plugin.py")]) == 0
+    assert "ttc_at_least(ego, x, 3 s)" in capsys.readouterr().out
+    rules = tmp_path / "dhw.stl"
+    rules.write_text('rule D "d" (x):\n    G(dhw > 10 m)\n')
+    assert main(["parse", str(rules)]) == 2 and "unknown signal 'dhw'" in capsys.readouterr().err
+    assert main(["parse", str(rules), "--signal", "dhw"]) == 0
+
+
+def test_a_command_whose_extra_is_missing_names_it():
+    from types import SimpleNamespace
+
+    from stlkit.cli import _missing
+
+    module = SimpleNamespace(EXTRA="learning", REQUIRES=("json", "no_such_module_here"))
+    assert _missing(module) == ("this command needs no_such_module_here, which is not installed: "
+                                "pip install 'stlkit[learning]'")
+    assert _missing(SimpleNamespace(EXTRA="planner", REQUIRES=("json",))) is None
