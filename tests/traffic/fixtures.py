@@ -99,3 +99,13 @@ def straight_scenarios(seed: int = 0, n: int = 12, T: int = 200, lanes: int = 3)
         traffic = straight_traffic(rng, road.centres, n, T, first_id=1 + (d - 1) * n)
         out.append(Scenario(road, traffic, {"direction": d, "recording_meta": {"locationId": 7}}))
     return out
+
+
+def set_cell(path: Path, line: int, column: str, text: str) -> None:
+    """Replace one cell of a CSV file (line 1 is the header)."""
+    lines = path.read_text().split("\n")
+    k = lines[0].split(",").index(column)
+    cells = lines[line - 1].split(",")
+    cells[k] = text
+    lines[line - 1] = ",".join(cells)
+    path.write_text("\n".join(lines))

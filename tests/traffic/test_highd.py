@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from stlkit.errors import DataError, StlError
 from stlkit.traffic.highd import lay_out, read_recording, recording_tables, write_recording
 from stlkit.traffic.world import Road, Scenario, Traffic
-from tests.traffic.fixtures import highd_tables, straight_scenarios, write_highd
+from tests.traffic.fixtures import highd_tables, set_cell, straight_scenarios, write_highd
 
 NAMES = ("tracks", "tracksMeta", "recordingMeta")
 
@@ -330,16 +330,6 @@ def test_writing_refuses_what_highd_cannot_hold(tmp_path):
 
 
 # --- validation ---------------------------------------------------------------------------------
-
-def set_cell(path: Path, line: int, column: str, text: str) -> None:
-    """Replace one cell of a CSV file (line 1 is the header)."""
-    lines = path.read_text().split("\n")
-    k = lines[0].split(",").index(column)
-    cells = lines[line - 1].split(",")
-    cells[k] = text
-    lines[line - 1] = ",".join(cells)
-    path.write_text("\n".join(lines))
-
 
 def error(tracks: Path) -> DataError:
     with pytest.raises(DataError) as info:

@@ -14,7 +14,7 @@ from stlkit.errors import DataError
 from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.plaincsv import read_plain, sidecar_path, write_plain
 from stlkit.traffic.world import CHANNELS, Road, Scenario, Sign, Traffic
-from tests.traffic.fixtures import write_highd
+from tests.traffic.fixtures import set_cell, write_highd
 
 
 def scenario() -> Scenario:
@@ -130,15 +130,6 @@ def error(path: Path) -> DataError:
     return info.value
 
 
-def edit_cell(path: Path, line: int, column: str, text: str) -> None:
-    lines = path.read_text().split("\n")
-    k = lines[0].split(",").index(column)
-    cells = lines[line - 1].split(",")
-    cells[k] = text
-    lines[line - 1] = ",".join(cells)
-    path.write_text("\n".join(lines))
-
-
 def cell(path: Path, line: int, column: str) -> str:
     lines = path.read_text().split("\n")
     return lines[line - 1].split(",")[lines[0].split(",").index(column)]
@@ -156,7 +147,7 @@ def cell(path: Path, line: int, column: str) -> str:
 def test_a_bad_cell_is_named(tmp_path, line, column, text, message):
     path = written(tmp_path)
     frame, vid = cell(path, line, "frame"), cell(path, line, "id")
-    edit_cell(path, line, column, text)
+    set_cell(path, line, column, text)
     err = error(path)
     assert err.file == str(path)
     assert err.message == f"row {line} (frame {frame}, id {vid}): {message}"
@@ -166,12 +157,12 @@ def test_a_size_that_changes_along_a_vehicle(tmp_path):
     path = written(tmp_path)
     frame, vid = cell(path, 4, "frame"), cell(path, 4, "id")
     assert cell(path, 2, "id") == vid
-    edit_cell(path, 4, "length", "9.5")
+    set_cell(path, 4, "length", "9.5")
     assert error(path).message.startswith(f"row 4 (frame {frame}, id {vid}): column 'length': 9.5 differs from ")
     assert error(path).message.endswith(f"in row 2, the first row of id {vid}; a vehicle's length is the same on all "
                                         f"its rows")
-    edit_cell(path, 4, "length", cell(path, 2, "length"))
-    edit_cell(path, 5, "class", "Bus")
+    set_cell(path, 4, "length", cell(path, 2, "length"))
+    set_cell(path, 5, "class", "Bus")
     assert "column 'class': 'Bus' differs from 'Car' in row 2" in error(path).message
 
 
@@ -187,9 +178,9 @@ def test_duplicates_gaps_and_frames(tmp_path):
     assert error(path).message == f"row 3 (frame {f2}, id {vid}): column 'frame': the frames of id {vid} jump " \
                                   f"from {f1} to {f2}; an id's frames must be consecutive"
     path.write_text("\n".join(lines))
-    edit_cell(path, 2, "frame", "-1")
+    set_cell(path, 2, "frame", "-1")
     assert error(path).message == f"row 2 (frame -1, id {vid}): column 'frame': frames are sample indices from 0"
-    edit_cell(path, 2, "frame", "1.5")
+    set_cell(path, 2, "frame", "1.5")
     assert error(path).message == f"row 2 (id {vid}): column 'frame': expected a whole number, got '1.5'"
 
 
