@@ -72,6 +72,7 @@ def resample(traffic: Traffic, dt: float) -> Traffic:
     return Traffic(dt=float(dt), ids=traffic.ids[kept], start=first[kept],
                    offsets=np.concatenate([[0], np.cumsum(n[kept])]).astype(np.int64),
                    length=traffic.length[kept], width=traffic.width[kept], vehicle_class=traffic.vehicle_class[kept],
+                   box=None if traffic.box is None else np.stack([mix(traffic.box[:, 0]), mix(traffic.box[:, 1])], axis=1),
                    **rows)
 
 

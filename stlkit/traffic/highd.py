@@ -18,6 +18,11 @@ statistics, the recordingMeta totals) are kept from the file while the trajector
 so reading and writing a file keeps every value; for anything else they are computed from the
 trajectories as written. Numbers are written with a fixed number of decimals per column (highD's
 two, or more where a file read had more), so a write of what was read repeats the file.
+
+A row's box is what a drone records: the axis-aligned box around the vehicle, which during a lane
+change is the box around its rotated rectangle (`Traffic.box`); tracksMeta's width and height are
+the vehicle's length and width. Traffic from another source is written with the box around its
+length × width rectangle at its heading.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ import pandas as pd
 from stlkit.errors import DataError
 from stlkit.traffic.files import replacing
 from stlkit.traffic.tables import read_table, require, vehicle_rows
-from stlkit.traffic.world import CHANNELS, Road, Scenario, Traffic
+from stlkit.traffic.world import CHANNELS, Road, Scenario, Traffic, rotated_extents
 
 __all__ = ["NEIGHBOURS", "KINEMATICS", "DERIVED_TRACKS", "TRACKS", "DERIVED_META", "TRACKS_META", "META_SIGNALS",
            "RECORDING_META", "RECORDING_DEFAULTS", "DECIMALS", "UPPER_EDGE", "MEDIAN", "AGAINST", "Layout",
@@ -228,7 +233,7 @@ def _traffic(c: Mapping[str, np.ndarray], vm: pd.DataFrame, layout: Layout, dire
                    x=sx * (c["x"] + c["width"] / 2 - x_ref), y=sy * (c["y"] + c["height"] / 2 - y_ref), vx=vx, vy=vy,
                    ax=sx * c["xAcceleration"], ay=sy * c["yAcceleration"], heading=np.arctan2(vy, vx),
                    length=vm["width"].to_numpy(), width=vm["height"].to_numpy(),
-                   vehicle_class=vm["class"].to_numpy(dtype=object))
+                   vehicle_class=vm["class"].to_numpy(dtype=object), box=np.stack([c["width"], c["height"]], axis=1))
 
 
 def _read_recording_meta(path: Path) -> tuple[dict[str, Any], dict[str, int], tuple[float, ...], tuple[float, ...]]:
@@ -303,14 +308,15 @@ def _check_meta(paths: RecordingPaths, tr: pd.DataFrame, vm: pd.DataFrame, m: np
                    f"{'+x' if mean_v[i] > 0 else '-x'} in {name} (mean xVelocity {mean_v[i]:.2f} m/s)")])
     veh = np.empty(len(tr), dtype=np.int64)  # tracksMeta row of each tracks row
     veh[order] = np.repeat(m, count)
+    # A row's box may differ from the vehicle's size in tracksMeta: a drone records the box around the
+    # vehicle's rotated rectangle, which grows while the vehicle changes lanes.
     w, h, y = tr["width"].to_numpy(), tr["height"].to_numpy(), tr["y"].to_numpy()
-    mw, mh, d = vm["width"].to_numpy()[veh], vm["height"].to_numpy()[veh], dd[veh]
+    d = dd[veh]
     yc = y + h / 2
     lo, hi = np.where(d == 1, upper[0], lower[0]), np.where(d == 1, upper[-1], lower[-1])
-    meta_name = paths.tracks_meta.name
     require(paths.tracks, tr, ("frame", "id"), [
-        ("width", w != mw, lambda i: f"{w[i]} disagrees with the width {mw[i]} in {meta_name} (row {veh[i] + 2})"),
-        ("height", h != mh, lambda i: f"{h[i]} disagrees with the height {mh[i]} in {meta_name} (row {veh[i] + 2})"),
+        ("width", w <= 0, lambda i: "expected a positive box length [m]"),
+        ("height", h <= 0, lambda i: "expected a positive box width [m]"),
         ("y", (yc < lo) | (yc > hi), lambda i: f"the centre y + height/2 = {yc[i]:.2f} m lies outside every lane of "
                                                 f"driving direction {d[i]} ({lo[i]:.2f} m to {hi[i]:.2f} m)")])
 
@@ -337,7 +343,8 @@ def _fingerprint(t: Traffic) -> str:
     """A digest of everything a highD file records about the traffic, to tell whether it changed."""
     h = hashlib.blake2b(digest_size=16)
     h.update(np.float64(t.dt).tobytes())
-    for a in (t.ids, t.start, t.offsets, t.length, t.width, *(getattr(t, c) for c in CHANNELS)):
+    box = () if t.box is None else (t.box,)
+    for a in (t.ids, t.start, t.offsets, t.length, t.width, *(getattr(t, c) for c in CHANNELS), *box):
         h.update(np.ascontiguousarray(a))
     h.update("\0".join(map(str, t.vehicle_class)).encode())
     return h.hexdigest()
@@ -473,7 +480,7 @@ def recording_tables(scenarios: Sequence[Scenario], *, recompute: bool = False,
         keep = own and not recompute and h.get("fingerprint") == _fingerprint(s.traffic)
         derived, stats = (h["tracks"], h["tracks_meta"]) if keep else _derive(c, d, layout, t.offsets)
         rows.append({**c, **derived})
-        vehicles.append({"id": t.ids, "width": c["width"][t.offsets[:-1]], "height": c["height"][t.offsets[:-1]],
+        vehicles.append({"id": t.ids, "width": t.length, "height": t.width,
                          "initialFrame": t.start + 1, "finalFrame": t.end, "numFrames": t.count,
                          "class": np.asarray(t.vehicle_class, dtype=object), "drivingDirection": np.full(len(t.ids), d),
                          **stats})
@@ -559,7 +566,7 @@ def _occupied(t: Traffic) -> Traffic:
     if k.all():
         return t
     return Traffic(dt=t.dt, ids=t.ids[k], start=t.start[k], offsets=np.r_[0, np.cumsum(t.count[k])].astype(np.int64),
-                   length=t.length[k], width=t.width[k], vehicle_class=t.vehicle_class[k],
+                   length=t.length[k], width=t.width[k], vehicle_class=t.vehicle_class[k], box=t.box,
                    **{c: getattr(t, c) for c in CHANNELS})
 
 
@@ -568,7 +575,8 @@ def _file_columns(road: Road, t: Traffic, direction: int, layout: Layout,
     """The frame, id and kinematic columns (R,) of a direction's rows, rounded as written."""
     sx, x_ref, sy, y_ref = layout.refs(direction)
     k = t.row_vehicle
-    length, width = t.length[k], t.width[k]
+    length, width = (t.box[:, 0], t.box[:, 1]) if t.box is not None else (
+        2.0 * b for b in rotated_extents(t.length[k], t.width[k], np.cos(t.heading), np.sin(t.heading)))
     c = {"frame": t.row_sample + 1, "id": t.ids[k], "x": x_ref + sx * t.x - length / 2,
          "y": y_ref + sy * (t.y - road.lane_bounds[0]) - width / 2, "width": length, "height": width,
          "xVelocity": sx * t.vx, "yVelocity": sy * t.vy, "xAcceleration": sx * t.ax, "yAcceleration": sy * t.ay}

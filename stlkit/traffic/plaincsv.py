@@ -21,7 +21,7 @@ from stlkit.traffic.files import replacing, write_text
 from stlkit.traffic.tables import read_table, require, vehicle_rows
 from stlkit.traffic.world import CHANNELS, SIGN_KINDS, Road, Scenario, Sign, Traffic
 
-__all__ = ["COLUMNS", "SIDECAR_KEYS", "sidecar_path", "read_plain", "write_plain"]
+__all__ = ["COLUMNS", "BOX_COLUMNS", "SIDECAR_KEYS", "sidecar_path", "read_plain", "write_plain"]
 
 #: The columns, in order: sample index, vehicle id, road-frame kinematics
 #: ([m], [m/s], [m/s²], [rad]), then the vehicle's size [m] and class, the same on all its rows.
@@ -29,6 +29,10 @@ __all__ = ["COLUMNS", "SIDECAR_KEYS", "sidecar_path", "read_plain", "write_plain
 #: as signals of the vehicle, and writing keeps them.
 COLUMNS = {"frame": "int", "id": "int", **{c: "float" for c in CHANNELS}, "length": "float", "width": "float",
            "class": "text"}
+#: Optional columns: a row's recorded axis-aligned box [m] along x and along y, for data that records
+#: boxes rather than headings (highD); without them a vehicle occupies the box around its
+#: length × width rectangle at its heading.
+BOX_COLUMNS = ("box_length", "box_width")
 #: The sidecar's keys; the first three are required.
 SIDECAR_KEYS = ("dt", "lane_bounds", "x_range", "speed_limit", "signs", "source")
 #: Scenario.source entries that describe where a scenario was read from, not what it is.
@@ -70,14 +74,16 @@ def read_plain(csv_path: str | Path) -> Scenario:
                                                             f"{ref[i] + 2}, the first row of id {df['id'].iat[i]}; a "
                                                             f"vehicle's {c} is the same on all its rows"))
     require(path, df, keys, checks)
+    box = _box(path, df, keys)
 
     df = df.iloc[order]
     starts = offsets[:-1]
     traffic = Traffic(dt=dt, ids=df["id"].to_numpy()[starts], start=df["frame"].to_numpy()[starts], offsets=offsets,
                       length=df["length"].to_numpy()[starts], width=df["width"].to_numpy()[starts],
                       vehicle_class=df["class"].to_numpy(dtype=object)[starts],
-                      columns={c: df[c].to_numpy(dtype=float) for c in df.columns if c not in COLUMNS},
-                      **{c: df[c].to_numpy() for c in CHANNELS})
+                      columns={c: df[c].to_numpy(dtype=float) for c in df.columns
+                               if c not in COLUMNS and c not in BOX_COLUMNS},
+                      box=None if box is None else box[order], **{c: df[c].to_numpy() for c in CHANNELS})
     return Scenario(road, traffic, {**source, "format": "plain", "csv_path": str(path)})
 
 
@@ -93,7 +99,8 @@ def write_plain(scenario: Scenario, csv_path: str | Path) -> None:
     order = np.lexsort((t.row_sample, t.ids[k]))
     df = pd.DataFrame({"frame": t.row_sample, "id": t.ids[k], **{c: getattr(t, c) for c in CHANNELS},
                        "length": t.length[k], "width": t.width[k],
-                       "class": np.asarray(t.vehicle_class, dtype=object)[k], **t.columns}).iloc[order]
+                       "class": np.asarray(t.vehicle_class, dtype=object)[k], **t.columns,
+                       **({} if t.box is None else dict(zip(BOX_COLUMNS, t.box.T)))}).iloc[order]
     doc = {"dt": float(t.dt), "lane_bounds": [float(b) for b in road.lane_bounds],
            "x_range": [float(road.x_min), float(road.x_max)],
            "speed_limit": None if road.speed_limit is None else float(road.speed_limit),
@@ -104,6 +111,21 @@ def write_plain(scenario: Scenario, csv_path: str | Path) -> None:
     with replacing(path) as tmp:
         df.to_csv(tmp, index=False, lineterminator="\n")
     write_text(sidecar_path(path), text)
+
+
+def _box(path: Path, df: pd.DataFrame, keys: tuple[str, ...]) -> np.ndarray | None:
+    """The recorded boxes (R, 2) [m] in file row order, or None when the file has no box columns."""
+    given = [c for c in BOX_COLUMNS if c in df.columns]
+    if not given:
+        return None
+    if len(given) == 1:
+        missing = next(c for c in BOX_COLUMNS if c not in df.columns)
+        raise DataError(f"column {given[0]!r} needs {missing!r} beside it: a recorded box has both sizes",
+                        file=str(path), line=1)
+    box = df[list(BOX_COLUMNS)].to_numpy(dtype=float)  # (R, 2)
+    require(path, df, keys, [(c, ~(box[:, i] > 0), lambda r: "expected a positive box size [m]")
+                             for i, c in enumerate(BOX_COLUMNS)])
+    return box
 
 
 def _show(value: Any) -> str:

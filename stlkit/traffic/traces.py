@@ -24,12 +24,13 @@ SIGNALS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s^2", "ay": "m
 
 
 def vehicle_signals(channel: Callable[[str], np.ndarray], length: np.ndarray, width: np.ndarray,
-                    present: np.ndarray, rotated: bool, columns: Mapping[str, Callable[[], np.ndarray]] = {}
-                    ) -> LazySignals:
+                    present: np.ndarray, rotated: bool, columns: Mapping[str, Callable[[], np.ndarray]] = {},
+                    box: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None) -> LazySignals:
     """The signals of vehicles over a window, (N, T) each, computed when a rule first reads them.
 
     `channel(name)` gives a kinematic channel (N, T); length and width are (N,); `columns` are the
-    input's own columns, as makers of (N, T) arrays. Every signal is NaN where a vehicle is absent.
+    input's own columns, as makers of (N, T) arrays; `box()`, where the input records boxes, gives
+    their sizes along x and y (N, T) [m]. Every signal is NaN where a vehicle is absent.
     """
     shape = present.shape
 
@@ -40,6 +41,8 @@ def vehicle_signals(channel: Callable[[str], np.ndarray], length: np.ndarray, wi
 
     def half(axis: int) -> Callable[[], np.ndarray]:
         def make():
+            if not boxes and box is not None:
+                boxes.append(tuple(0.5 * b for b in box()))
             if not boxes:  # (no reference to the signals themselves: a cycle would keep every ego's arrays)
                 boxes.append(extents(length[:, None], width[:, None], channel("heading") if rotated else None))
             return np.where(present, np.broadcast_to(boxes[0][axis], shape), np.nan)
@@ -72,8 +75,8 @@ class EgoTrace:
 
 
 def rotated_boxes(scenario: Scenario) -> bool:
-    """highD records axis-aligned boxes; every other source gives a heading, and its vehicles
-    occupy the bounding box of their rotated rectangle (as the planner's ego does)."""
+    """highD records axis-aligned boxes (see `Traffic.box`); every other source gives a heading, and
+    its vehicles occupy the bounding box of their rotated rectangle (as the planner's ego does)."""
     return scenario.source.get("format") != "highd"
 
 
@@ -83,8 +86,9 @@ def window_signals(traffic: Traffic, cut: Cut, rotated: bool) -> LazySignals:
     columns = {name: (lambda a=a: cut.dense(a)) for name, a in traffic.columns.items()}
     columns.update({name: (lambda a=a: np.where(cut.present, a[ks][:, None], np.nan))
                     for name, a in traffic.vehicle_columns.items()})
+    box = None if traffic.box is None else (lambda: (cut.dense(traffic.box[:, 0]), cut.dense(traffic.box[:, 1])))
     return vehicle_signals(lambda name: cut.dense(getattr(traffic, name)), traffic.length[ks], traffic.width[ks],
-                           cut.present, rotated, columns)
+                           cut.present, rotated, columns, box)
 
 
 def signal_names(traffic: Traffic) -> list[str]:

@@ -149,4 +149,5 @@ def cut(traffic: Traffic, t0: int, t1: int) -> Traffic:
     return Traffic(dt=traffic.dt, ids=traffic.ids[on], start=np.maximum(traffic.start[on], t0) - t0,
                    offsets=np.concatenate([[0], np.cumsum(count[on])]).astype(np.int64),
                    length=traffic.length[on], width=traffic.width[on], vehicle_class=traffic.vehicle_class[on],
+                   box=None if traffic.box is None else traffic.box[keep],
                    **{name: getattr(traffic, name)[keep] for name in CHANNELS})

@@ -175,6 +175,9 @@ class Traffic:
     length: np.ndarray  # (N,) [m] extent along the vehicle's heading
     width: np.ndarray  # (N,) [m]
     vehicle_class: np.ndarray  # (N,) str, "Car" or "Truck" in highD
+    #: The recorded axis-aligned box of every row, (R, 2) [m] along x and along y, as a drone records
+    #: it (highD); None: a vehicle occupies the box around its length × width rectangle at its heading.
+    box: np.ndarray | None = None
     #: The input's own numeric columns that are not channels (highD's dhw, thw, ttc, ...), (R,) each,
     #: as recorded; rules read them as signals of each vehicle.
     columns: Mapping[str, np.ndarray] = field(default_factory=dict)

@@ -356,10 +356,8 @@ ORDER = ("frame, id, x, y, width, height, xVelocity, yVelocity, xAcceleration, y
     (TR, 2, "frame", "0", "row 2 (frame 0, id 1): column 'frame': frames start at 1"),
     (TR, 4, "y", "18.00", "row 4 (frame 3, id 1): column 'y': the centre y + height/2 = 19.00 m lies outside every "
                           "lane of driving direction 2 (21.00 m to 28.80 m)"),
-    (TR, 22, "width", "4.30", f"row 22 (frame 1, id 3): column 'width': 4.3 disagrees with the width 4.2 in {TM} "
-                              f"(row 4)"),
-    (TR, 31, "height", "2.10", f"row 31 (frame 6, id 4): column 'height': 2.1 disagrees with the height 2.0 in {TM} "
-                               f"(row 5)"),
+    (TR, 22, "width", "0", "row 22 (frame 1, id 3): column 'width': expected a positive box length [m]"),
+    (TR, 31, "height", "-2.10", "row 31 (frame 6, id 4): column 'height': expected a positive box width [m]"),
     (TM, 3, "initialFrame", "4", f"row 3 (id 2): column 'initialFrame': 4 disagrees with {TR}, where id 2 first "
                                  f"appears in frame 3"),
     (TM, 4, "finalFrame", "9", f"row 4 (id 3): column 'finalFrame': 9 disagrees with {TR}, where id 3 last appears "
