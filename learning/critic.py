@@ -122,6 +122,7 @@ class Critic(nn.Module):
         need = torch.zeros(g.num_nodes, dtype=torch.bool, device=src.device)
         need[g.ego_index] = True
         hops = []  # per layer, last first: the nodes it must compute and the edges into them
+        edges = torch.empty(0, dtype=torch.long, device=src.device)  # into the layer after this one
         for k in range(len(self.convs)):
             if k:
                 need = need.clone()
