@@ -77,6 +77,8 @@ DECIMALS = 2  # highD's precision: 0.01 m, 0.01 m/s, 0.01 s
 UPPER_EDGE = 8.0  # [m] image y of the outer edge of the upper carriageway
 MEDIAN = 4.5  # [m] between the inner markings of the two carriageways
 AGAINST = 0.5  # [m/s] mean speed against its drivingDirection that gives a vehicle away (not noise at standstill)
+MAX_SPEED = 100.0  # [m/s] no road vehicle drives faster (360 km/h); a larger velocity is a broken cell
+MAX_ACCELERATION = 100.0  # [m/s²] about 10 g; a larger one is a broken cell
 
 def _decimals(a: np.ndarray) -> int:
     """The fewest decimals, at least DECIMALS, that write every value of `a` back unchanged."""
@@ -183,7 +185,11 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
         ("drivingDirection", ~vm["drivingDirection"].isin([1, 2]).to_numpy(), lambda i: "expected 1 or 2")])
     require(paths.tracks, tr, ("frame", "id"), [
         ("frame", tr["frame"].to_numpy() < 1, lambda i: "frames start at 1"),
-        ("id", tr["id"].to_numpy() < 1, lambda i: "ids start at 1")])
+        ("id", tr["id"].to_numpy() < 1, lambda i: "ids start at 1"),
+        *((c, np.abs(tr[c].to_numpy()) > MAX_SPEED, lambda i, c=c: f"{tr[c].iat[i]} is faster than any road vehicle; "
+           f"expected at most {MAX_SPEED:g} m/s") for c in ("xVelocity", "yVelocity")),
+        *((c, np.abs(tr[c].to_numpy()) > MAX_ACCELERATION, lambda i, c=c: f"{tr[c].iat[i]} is beyond any road "
+           f"vehicle; expected at most {MAX_ACCELERATION:g} m/s²") for c in ("xAcceleration", "yAcceleration"))])
     order, offsets = vehicle_rows(paths.tracks, tr, ("frame", "id"))
     m = _align_meta(paths, tr, vm, order, offsets)
     _check_meta(paths, tr, vm, m, order, offsets, upper, lower)
@@ -581,6 +587,13 @@ def _file_columns(road: Road, t: Traffic, direction: int, layout: Layout,
          "y": y_ref + sy * (t.y - road.lane_bounds[0]) - width / 2, "width": length, "height": width,
          "xVelocity": sx * t.vx, "yVelocity": sy * t.vy, "xAcceleration": sx * t.ax, "yAcceleration": sy * t.ay}
     c.update({name: np.round(c[name], dec[name]) + 0.0 for name in KINEMATICS})  # + 0.0 turns -0.0 into 0.0
+    wild = np.flatnonzero((np.abs(t.vx) > MAX_SPEED) | (np.abs(t.vy) > MAX_SPEED)
+                          | (np.abs(t.ax) > MAX_ACCELERATION) | (np.abs(t.ay) > MAX_ACCELERATION))
+    if len(wild):  # no reader would load the file
+        r = wild[0]
+        raise DataError(f"vehicle {c['id'][r]} at sample {c['frame'][r] - 1} moves beyond any road vehicle "
+                        f"(velocity ({t.vx[r]:.4g}, {t.vy[r]:.4g}) m/s, acceleration ({t.ax[r]:.4g}, {t.ay[r]:.4g}) "
+                        f"m/s²; at most {MAX_SPEED:g} m/s and {MAX_ACCELERATION:g} m/s²)")
     yc = c["y"] + c["height"] / 2
     lo, hi = layout.lanes(direction)
     out = np.flatnonzero((yc < lo) | (yc > hi))

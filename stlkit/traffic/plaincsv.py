@@ -18,7 +18,7 @@ import pandas as pd
 
 from stlkit.errors import DataError
 from stlkit.traffic.files import replacing, write_text
-from stlkit.traffic.tables import read_table, require, vehicle_rows
+from stlkit.traffic.tables import read_table, require, row_number, vehicle_rows
 from stlkit.traffic.world import CHANNELS, SIGN_KINDS, Road, Scenario, Sign, Traffic
 
 __all__ = ["COLUMNS", "BOX_COLUMNS", "SIDECAR_KEYS", "sidecar_path", "read_plain", "write_plain"]
@@ -71,7 +71,7 @@ def read_plain(csv_path: str | Path) -> Scenario:
         ref = np.empty(len(df), dtype=np.int64)
         ref[order] = first
         checks.append((c, bad, lambda i, a=a, c=c, ref=ref: f"{_show(a[i])} differs from {_show(a[ref[i]])} in row "
-                                                            f"{ref[i] + 2}, the first row of id {df['id'].iat[i]}; a "
+                                                            f"{row_number(df, ref[i])}, the first row of id {df['id'].iat[i]}; a "
                                                             f"vehicle's {c} is the same on all its rows"))
     require(path, df, keys, checks)
     box = _box(path, df, keys)

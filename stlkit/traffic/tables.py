@@ -6,6 +6,7 @@ header being row 1; a table is either read whole or not at all.
 
 from __future__ import annotations
 
+import csv
 import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -15,7 +16,7 @@ import pandas as pd
 
 from stlkit.errors import DataError
 
-__all__ = ["read_table", "require", "vehicle_rows"]
+__all__ = ["read_table", "require", "vehicle_rows", "row_number"]
 
 _EXACT = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
 
@@ -51,6 +52,9 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = (),
                         file=str(path)) from None
     except ValueError:  # a token that is not a number; find it in the raw text
         raw = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False, encoding="utf-8-sig")
+        lines = _record_lines(path)
+        if lines is not None:
+            raw.attrs["line"] = tuple(lines[: len(raw)].tolist())
         checks = [(c, (pd.to_numeric(raw[c], errors="coerce").isna() & ((raw[c].str.strip() != "") | (kind != "number?"))
                        ).to_numpy(), _token_problem(raw, c, kind))
                   for c, kind in columns.items() if kind != "text"]
@@ -59,6 +63,9 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = (),
     df = df.iloc[: len(df) - int(np.argmax(filled[::-1])) if filled.any() else 0]
     if df.empty:
         raise DataError("the file has a header but no data rows", file=str(path))
+    lines = _record_lines(path)
+    if lines is not None:
+        df.attrs["line"] = tuple(lines[: len(df)].tolist())  # a tuple: pandas compares attrs
     checks = []
     for c, kind in columns.items():
         a = df[c].to_numpy()
@@ -102,6 +109,28 @@ def _exact_ints(path: Path, df: pd.DataFrame, keys: Sequence[str], column: str, 
 Check = tuple[str, np.ndarray, Callable[[int], str]]  # (column, bad rows (R,), problem of row i)
 
 
+def row_number(df: pd.DataFrame, i: int) -> int:
+    """The line of the file on which data row i of a table read by `read_table` starts."""
+    lines = df.attrs.get("line")
+    return int(lines[i]) if lines is not None else i + 2
+
+
+def _record_lines(path: Path) -> np.ndarray | None:
+    """The starting line of every data row (R,), where a quoted cell spans lines; None where no
+    cell is quoted, so that rows and lines coincide (the usual case, found without parsing)."""
+    with open(path, "rb") as f:
+        if not any(b'"' in chunk for chunk in iter(lambda: f.read(1 << 20), b"")):
+            return None
+    with open(path, newline="", encoding="utf-8-sig") as f:
+        reader = csv.reader(f)
+        next(reader, None)  # the header
+        starts, line = [], reader.line_num
+        for _ in reader:  # only files with quotes come here: a loop over their records is acceptable
+            starts.append(line + 1)
+            line = reader.line_num
+    return np.asarray(starts, dtype=np.int64)
+
+
 def require(path: Path, df: pd.DataFrame, keys: Sequence[str], checks: Sequence[Check], *,
             raising: bool = True) -> DataError | None:
     """Raise (or return) a `DataError` for the first row, in file order, that fails one of `checks`.
@@ -116,7 +145,7 @@ def require(path: Path, df: pd.DataFrame, keys: Sequence[str], checks: Sequence[
     if first is None:
         return None
     i, column, problem = first
-    err = DataError(f"row {i + 2}{_context(df, i, keys)}: column '{column}': {problem(i)}", file=str(path))
+    err = DataError(f"row {row_number(df, i)}{_context(df, i, keys)}: column '{column}': {problem(i)}", file=str(path))
     if raising:
         raise err
     return err
@@ -140,7 +169,7 @@ def vehicle_rows(path: Path, df: pd.DataFrame, keys: Sequence[str]) -> tuple[np.
     def problem(i: int) -> str:
         j = back[i]
         if frame[j] == frame[i]:
-            return f"duplicate of row {j + 2} (the same frame and id)"
+            return f"duplicate of row {row_number(df, j)} (the same frame and id)"
         return f"the frames of id {vid[i]} jump from {frame[j]} to {frame[i]}; an id's frames must be consecutive"
 
     require(path, df, keys, [("frame", bad, problem)])

@@ -324,6 +324,9 @@ def test_writing_refuses_what_highd_cannot_hold(tmp_path):
     off = dataclasses.replace(a.traffic, y=a.traffic.y + 20)
     with pytest.raises(ValueError, match="outside every lane of driving direction 1"):
         write_recording([dataclasses.replace(a, traffic=off)], tmp_path / "01_tracks.csv")
+    fast = dataclasses.replace(a.traffic, vx=np.where(np.arange(len(a.traffic.vx)) == 3, 101.0, a.traffic.vx))
+    with pytest.raises(ValueError, match="moves beyond any road vehicle"):
+        write_recording([dataclasses.replace(a, traffic=fast)], tmp_path / "01_tracks.csv")
     with pytest.raises(ValueError, match="whole frame rate"):
         write_recording([dataclasses.replace(a, traffic=dataclasses.replace(a.traffic, dt=0.03))],
                         tmp_path / "01_tracks.csv")
@@ -356,6 +359,12 @@ ORDER = ("frame, id, x, y, width, height, xVelocity, yVelocity, xAcceleration, y
     (TR, 2, "frame", "0", "row 2 (frame 0, id 1): column 'frame': frames start at 1"),
     (TR, 4, "y", "18.00", "row 4 (frame 3, id 1): column 'y': the centre y + height/2 = 19.00 m lies outside every "
                           "lane of driving direction 2 (21.00 m to 28.80 m)"),
+    (TR, 6, "xVelocity", "1e9", "row 6 (frame 5, id 1): column 'xVelocity': 1000000000.0 is faster than any road "
+                                "vehicle; expected at most 100 m/s"),
+    (TR, 6, "yVelocity", "-100.01", "row 6 (frame 5, id 1): column 'yVelocity': -100.01 is faster than any road "
+                                    "vehicle; expected at most 100 m/s"),
+    (TR, 7, "xAcceleration", "250", "row 7 (frame 6, id 1): column 'xAcceleration': 250.0 is beyond any road "
+                                    "vehicle; expected at most 100 m/s²"),
     (TR, 22, "width", "0", "row 22 (frame 1, id 3): column 'width': expected a positive box length [m]"),
     (TR, 31, "height", "-2.10", "row 31 (frame 6, id 4): column 'height': expected a positive box width [m]"),
     (TM, 3, "initialFrame", "4", f"row 3 (id 2): column 'initialFrame': 4 disagrees with {TR}, where id 2 first "
@@ -385,6 +394,22 @@ def test_a_bad_cell_is_named(tmp_path, file, line, column, text, message):
     err = error(tracks)
     assert err.message == message
     assert err.file == str(tmp_path / file) and str(err) == f"{tmp_path / file}: {message}"
+
+
+def test_rows_are_lines_of_the_file_even_when_a_quoted_cell_spans_lines(tmp_path):
+    """A quoted newline makes a data row two lines long: the rows after it are named by their line."""
+    tracks = write_highd(tmp_path)
+    meta = tmp_path / TM
+    lines = meta.read_text().split("\n")
+    k = lines[0].split(",").index("class")
+    cells = lines[1].split(",")
+    cells[k] = '"Car\nwith a note"'
+    lines[1] = ",".join(cells)
+    meta.write_text("\n".join(lines))
+    set_cell(meta, 5, "width", "-1")  # file line 5 is data row 4 (id 3), after the two-line row of id 1
+    assert error(tracks).message == "row 5 (id 3): column 'width': expected a positive length [m]"
+    set_cell(meta, 5, "width", "x")
+    assert error(tracks).message == "row 5 (id 3): column 'width': expected a number, got 'x'"
 
 
 def test_a_vehicle_that_is_not_in_tracks_meta(tmp_path):

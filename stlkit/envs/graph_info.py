@@ -1,0 +1,39 @@
+"""The critic's graph state of the closed loop's current sample, as plain arrays for `info`.
+
+`stlkit.learning.graph.build_graph` turns states into the batched torch `Graph` the critic reads.
+`info` holds it as numpy arrays (`info["graph"]`, a dict of the Graph's fields), because a Gymnasium
+info must compare and copy like data (`check_env` compares infos by value); `to_graph(info["graph"])`
+gives the `Graph` back. Needs torch (the `learning` extra).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["graph_arrays", "to_graph"]
+
+
+def graph_arrays(env) -> dict[str, np.ndarray]:
+    """The graph of the ego's current state in a `ReplayEnv`, {field: array}: x (Nn, 4), edge_index
+    (2, E), edge_attr (E, 6), batch (Nn,), ego_index (1,), ego_attr (1, 12)."""
+    from stlkit.learning.graph import StateBatch, build_graph
+
+    k = env._n - 1  # the current sample
+    tr = env.scenario.traffic
+    others = tr.window(k, k + 1, np.flatnonzero((tr.start <= k) & (tr.end > k)))  # (N, 1)
+    e = env.ego()
+    states = StateBatch.from_dense(env.scenario.road, others, np.zeros(1, np.int64), x=e.x, y=e.y, vx=e.vx, vy=e.vy,
+                                   ax=e.ax, yaw_rate=e.yaw_rate, heading=e.heading, goal_x=env.setup.goal_x,
+                                   goal_y=env.setup.ego.y)
+    g = build_graph(states)
+    return {name: getattr(g, name).numpy().copy() for name in ("x", "edge_index", "edge_attr", "batch", "ego_index",
+                                                                "ego_attr")}
+
+
+def to_graph(arrays: dict[str, np.ndarray]):
+    """The `stlkit.learning.graph.Graph` of `info["graph"]`, for a critic."""
+    import torch
+
+    from stlkit.learning.graph import Graph
+
+    return Graph(**{name: torch.from_numpy(np.asarray(a)) for name, a in arrays.items()})
