@@ -13,15 +13,14 @@ import numpy as np
 __all__ = ["graph_arrays", "to_graph"]
 
 
-def graph_arrays(env) -> dict[str, np.ndarray]:
-    """The graph of the ego's current state in a `ReplayEnv`, {field: array}: x (Nn, 4), edge_index
-    (2, E), edge_attr (E, 6), batch (Nn,), ego_index (1,), ego_attr (1, 12)."""
+def graph_arrays(env, k: int) -> dict[str, np.ndarray]:
+    """The graph of the ego's state at episode sample k (the current one) in a `ReplayEnv`, {field:
+    array}: x (Nn, 4), edge_index (2, E), edge_attr (E, 6), batch (Nn,), ego_index (1,), ego_attr (1, 12)."""
     from stlkit.learning.graph import StateBatch, build_graph
 
-    k = env._n - 1  # the current sample
     tr = env.scenario.traffic
     others = tr.window(k, k + 1, np.flatnonzero((tr.start <= k) & (tr.end > k)))  # (N, 1)
-    e = env.ego()
+    e = env.ego(k)
     states = StateBatch.from_dense(env.scenario.road, others, np.zeros(1, np.int64), x=e.x, y=e.y, vx=e.vx, vy=e.vy,
                                    ax=e.ax, yaw_rate=e.yaw_rate, heading=e.heading, goal_x=env.setup.goal_x,
                                    goal_y=env.setup.ego.y)

@@ -186,10 +186,7 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
     require(paths.tracks, tr, ("frame", "id"), [
         ("frame", tr["frame"].to_numpy() < 1, lambda i: "frames start at 1"),
         ("id", tr["id"].to_numpy() < 1, lambda i: "ids start at 1"),
-        *((c, np.abs(tr[c].to_numpy()) > MAX_SPEED, lambda i, c=c: f"{tr[c].iat[i]} is faster than any road vehicle; "
-           f"expected at most {MAX_SPEED:g} m/s") for c in ("xVelocity", "yVelocity")),
-        *((c, np.abs(tr[c].to_numpy()) > MAX_ACCELERATION, lambda i, c=c: f"{tr[c].iat[i]} is beyond any road "
-           f"vehicle; expected at most {MAX_ACCELERATION:g} m/s²") for c in ("xAcceleration", "yAcceleration"))])
+        *_motion_checks(tr)])
     order, offsets = vehicle_rows(paths.tracks, tr, ("frame", "id"))
     m = _align_meta(paths, tr, vm, order, offsets)
     _check_meta(paths, tr, vm, m, order, offsets, upper, lower)
@@ -269,6 +266,15 @@ def _read_recording_meta(path: Path) -> tuple[dict[str, Any], dict[str, int], tu
                             lambda i: f"the lower lanes start at y = {lower[0]} m, above the end of the upper lanes "
                                       f"at {upper[-1]} m")])
     return meta, decimals, upper, lower
+
+
+def _motion_checks(tr: pd.DataFrame) -> list:
+    """Checks of the tracks rows (R,) whose velocity or acceleration no road vehicle reaches."""
+    def check(c: str, limit: float, problem: str, unit: str):
+        a = tr[c].to_numpy()
+        return c, np.abs(a) > limit, lambda i: f"{a[i]} is {problem}; expected at most {limit:g} {unit}"
+    return [*(check(c, MAX_SPEED, "faster than any road vehicle", "m/s") for c in ("xVelocity", "yVelocity")),
+            *(check(c, MAX_ACCELERATION, "beyond any road vehicle", "m/s²") for c in ("xAcceleration", "yAcceleration"))]
 
 
 def _align_meta(paths: RecordingPaths, tr: pd.DataFrame, vm: pd.DataFrame, order: np.ndarray,
