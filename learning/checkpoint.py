@@ -130,7 +130,84 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         raise refuse("checkpoint content does not match its digest: the file is corrupt")
     if ck["features"] != features():
         raise refuse(f"checkpoint was made for the features {ck['features']}, this stlkit uses {features()}")
+    problem = _content_problem(ck)
+    if problem:
+        raise refuse(f"checkpoint {problem}")
     return ck
+
+
+#: Bounds of a critic a checkpoint may ask for: the shipped one is width 80, 3 layers, head
+#: (256, 128, 64); these leave room for experiments and refuse a file that asks for gigabytes.
+MAX_WIDTH, MAX_LAYERS, MAX_HEAD = 1024, 8, (8, 4096)
+
+
+def _content_problem(ck: dict[str, Any]) -> str | None:
+    """What is wrong with a checkpoint whose digest matches (a crafted or foreign file), or None.
+
+    The digest proves only that the content is what its writer meant; these checks make sure that
+    what it asks for is something this stlkit can build and resume, before anything is allocated.
+    """
+    step = ck["step"]
+    if type(step) is not int or step < 0:
+        return f"step {step!r} is not a whole number of steps >= 0"
+    if not isinstance(ck["config"], dict):
+        return f"run configuration is a {type(ck['config']).__name__}, expected a mapping"
+    if ck["optimizer"] is not None and not isinstance(ck["optimizer"], dict):
+        return f"optimizer state is a {type(ck['optimizer']).__name__}, expected a mapping"
+    problem = _architecture_problem(ck["critic"])
+    if problem:
+        return problem
+    with torch.device("meta"):  # shapes only: nothing is allocated
+        expected = {k: tuple(v.shape) for k, v in Critic(**ck["critic"]).state_dict().items()}
+    model = ck["model"]
+    if not isinstance(model, dict) or not all(isinstance(v, torch.Tensor) for v in model.values()):
+        return "weights are not a mapping of names to tensors"
+    got = {k: tuple(v.shape) for k, v in model.items()}
+    if got != expected:
+        wrong = sorted(set(got) ^ set(expected)) or sorted(k for k in got if got[k] != expected[k])
+        return f"weights do not fit its critic configuration (first difference: {wrong[0]})"
+    try:
+        _try_rng_state(ck["rng"])
+    except (TypeError, ValueError, KeyError, IndexError, RuntimeError, AttributeError) as exc:
+        return f"holds an unusable random state ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else '-'})"
+    return None
+
+
+def _architecture_problem(cfg: Any) -> str | None:
+    """Why a critic configuration is not one this stlkit builds, or None."""
+    if not isinstance(cfg, dict) or set(cfg) != set(Critic().config):
+        return f"holds an unknown critic configuration (expected the keys {sorted(Critic().config)})"
+    counts = {"node_dim": len(NODE_FEATURES), "edge_dim": len(EDGE_FEATURES), "ego_dim": len(EGO_FEATURES)}
+    for key, n in counts.items():
+        if cfg[key] != n or type(cfg[key]) is not int:
+            return f"critic {key} is {cfg[key]!r}, the features have {n}"
+    whole = lambda v, hi: type(v) is int and 1 <= v <= hi
+    if not whole(cfg["width"], MAX_WIDTH) or not whole(cfg["layers"], MAX_LAYERS):
+        return (f"critic width {cfg['width']!r} or layers {cfg['layers']!r} lie outside 1..{MAX_WIDTH} and "
+                f"1..{MAX_LAYERS}")
+    head = cfg["head"]
+    if not isinstance(head, list) or len(head) > MAX_HEAD[0] or not all(whole(h, MAX_HEAD[1]) for h in head):
+        return f"critic head {head!r} is not at most {MAX_HEAD[0]} layer sizes in 1..{MAX_HEAD[1]}"
+    v = cfg["value_scale"]
+    if type(v) is not float or not (np.isfinite(v) and v > 0):
+        return f"critic value_scale {v!r} is not a positive number"
+    return None
+
+
+def _try_rng_state(state: Any) -> None:
+    """Set the states on throw-away generators: raises where any of them is not a valid state."""
+    if not isinstance(state, dict) or set(state) != {"python", "numpy", "torch", "generator"}:
+        raise KeyError("expected the states python, numpy, torch and generator")
+    random.Random().setstate(state["python"])
+    name, keys, pos, has_gauss, gauss = state["numpy"]
+    if not isinstance(keys, torch.Tensor) or keys.dtype != torch.int64:
+        raise TypeError("numpy keys are not an int64 tensor")
+    np.random.RandomState().set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, gauss))
+    if not isinstance(state["torch"], torch.Tensor):
+        raise TypeError("the torch state is not a tensor")
+    torch.Generator().set_state(state["torch"])
+    if state["generator"] is not None:
+        np.random.default_rng().bit_generator.state = state["generator"]
 
 
 def restore(ck: dict[str, Any] | str | os.PathLike, critic: Critic,

@@ -145,5 +145,40 @@ def test_weights_that_do_not_fit_are_refused(saved):
     model = dict(ck["model"])
     model["value.0.weight"] = torch.zeros(3, 3)
     rewrite(path, model=model)
-    with pytest.raises(DataError, match="does not fit the critic"):
+    with pytest.raises(DataError, match="weights do not fit its critic configuration .first difference: "
+                                        "value.0.weight"):
         restore(path, Critic())
+
+
+def _rng(**parts):
+    state = rng_state(np.random.default_rng(0))
+    state.update(parts)
+    return state
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"step": "12"}, "step '12' is not a whole number of steps >= 0"),
+    ({"step": -5}, "step -5 is not a whole number"),
+    ({"step": True}, "step True is not a whole number"),
+    ({"config": [1, 2]}, "run configuration is a list, expected a mapping"),
+    ({"optimizer": "adam"}, "optimizer state is a str, expected a mapping"),
+    ({"critic": {**Critic().config, "width": 3_000_000}}, "critic width 3000000 or layers 3 lie outside 1..1024"),
+    ({"critic": {**Critic().config, "layers": 0}}, "lie outside"),
+    ({"critic": {**Critic().config, "head": [10**9]}}, "critic head .1000000000. is not at most 8 layer sizes"),
+    ({"critic": {**Critic().config, "node_dim": 99}}, "critic node_dim is 99, the features have"),
+    ({"critic": {**Critic().config, "value_scale": float("nan")}}, "value_scale nan is not a positive number"),
+    ({"critic": {**Critic().config, "colour": "red"}}, "unknown critic configuration"),
+    ({"critic": {**Critic().config, "width": 16}}, "weights do not fit its critic configuration"),
+    ({"rng": _rng(python=(3, (1, 2), None))}, "unusable random state"),
+    ({"rng": _rng(numpy=["MT19937", torch.zeros(3, dtype=torch.int64), 0, 0, 0.0])}, "unusable random state"),
+    ({"rng": _rng(torch=torch.zeros(7, dtype=torch.uint8))}, "unusable random state"),
+    ({"rng": _rng(generator={"bit_generator": "Nope"})}, "unusable random state"),
+    ({"rng": "seed 0"}, "unusable random state"),
+])
+def test_crafted_content_with_a_renewed_digest_is_refused(saved, changes, message):
+    """A digest proves only that the content is whole; what it asks for must still be sound, and
+    nothing it asks for is allocated before that is checked."""
+    path, _, _ = saved
+    rewrite(path, **changes)
+    with pytest.raises(DataError, match="last.pt: checkpoint .*" + message):
+        load_checkpoint(path)
