@@ -3,11 +3,11 @@
 import math
 
 import numpy as np
-from hypothesis import example, given
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from stlkit.lang import syntax as s
-from stlkit.lang.compile import compile_formula
+from stlkit.lang.compile import compile_formula, nth_largest
 from stlkit.lang.parser import parse_formula
 from stlkit.lang.registry import Registry, Trace
 from stlkit.testing import formulas, traces, vehicle_traces
@@ -173,3 +173,15 @@ def test_exists_at_least_is_nth_largest():
     np.testing.assert_allclose(rho, [2.0, 1.0])
     rho3 = compile_formula("exists>=3 y: ahead(ego, y)", DT, registry=reg)(Trace(ego, others))
     np.testing.assert_allclose(rho3, [1.0, -np.inf])
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 7), st.integers(1, 8), st.integers(1, 5), st.data())
+def test_nth_largest_counts_ties_like_a_sort(n, vehicles, samples, data):
+    """The selection behind exists>=n equals the n-th entry of a descending sort, ties and -inf included."""
+    vehicles = max(vehicles, n)
+    cells = st.sampled_from([-np.inf, -1.0, 0.0, 0.5, 2.0, np.inf])  # few values: many ties
+    values = np.array(data.draw(st.lists(cells, min_size=2 * vehicles * samples, max_size=2 * vehicles * samples)))
+    values = values.reshape(2, vehicles, samples)
+    expected = [[sorted(values[b, :, t], reverse=True)[n - 1] for t in range(samples)] for b in range(2)]
+    np.testing.assert_array_equal(nth_largest(values.copy(), n), np.array(expected))
