@@ -24,7 +24,8 @@ from stlkit.lang.syntax import unparse
 
 __all__ = [
     "parse_formula", "parse_declarations", "unparse", "compile_formula", "robustness", "Evaluator",
-    "Registry", "PredicateSpec", "SignalSpec", "Trace", "load_rules", "check", "results_frame", "__version__",
+    "Registry", "PredicateSpec", "SignalSpec", "Trace", "load_rules", "check", "results_frame", "Monitor",
+    "__version__",
     "StlError", "StlSyntaxError", "StlNameError", "StlTypeError", "RuleBookError", "TraceError", "DataError",
     "UsageError",
 ]
@@ -40,6 +41,10 @@ def __getattr__(name):
         from stlkit.traffic.monitor import check
 
         return check
+    if name == "Monitor":
+        from stlkit.traffic.online import Monitor
+
+        return Monitor
     if name == "results_frame":
         from stlkit.traffic.report import results_frame
 

@@ -1,8 +1,10 @@
-"""How far into the past a formula looks: the samples before t that its robustness at t reads.
+"""How far a formula looks: the samples before and after t that its robustness at t reads.
 
-A planner evaluating candidates needs only that much executed history; a monitor needs to keep
-only that much state. Defs are followed into their bodies. A future window G[a, b] moves its
-child's reach a samples back towards t, so only the past operators H, O, S and P add to it.
+A planner evaluating candidates needs only the past reach of executed history; an online monitor
+keeps only past + future reach samples of state and knows a value once its future reach has
+passed. Defs are followed into their bodies. A future window G[a, b] moves its child's past reach
+a samples back towards t, so only the past operators H, O, S and P add to the past reach, and
+only G, F, U and X to the future reach.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from stlkit.lang import syntax as s
 from stlkit.lang.compile import Env, samples
 from stlkit.lang.semantics import Names
 
-__all__ = ["past_reach"]
+__all__ = ["past_reach", "future_reach"]
 
 
 def past_reach(f: s.Formula, dt: float, names: Names) -> float:
@@ -35,6 +37,37 @@ def past_reach(f: s.Formula, dt: float, names: Names) -> float:
             case s.Until():
                 return max(reach(node.left), max(0.0, reach(node.right) - samples(node, node.lo, env)))
             case s.Next():
+                return max(0.0, reach(node.child) - 1)
+            case s.Call() if node.name in names.defs:
+                return reach(names.defs[node.name].body)
+            case s.Not() | s.Forall() | s.Exists():
+                return reach(node.child if isinstance(node, s.Not) else node.body)
+            case s.And() | s.Or() | s.Implies() | s.Iff():
+                return max(reach(node.left), reach(node.right))
+        return 0.0
+
+    return reach(f)
+
+
+def future_reach(f: s.Formula, dt: float, names: Names) -> float:
+    """How many samples after t the robustness of `f` at t depends on; math.inf when unbounded."""
+    env = Env(names, float(dt), {})
+
+    def reach(node) -> float:
+        match node:
+            case s.Always() | s.Eventually():
+                hi = samples(node, node.hi, env)
+                return math.inf if hi is None else hi + reach(node.child)
+            case s.Until():
+                hi = samples(node, node.hi, env)
+                return math.inf if hi is None else hi + max(reach(node.left), reach(node.right))
+            case s.Next():
+                return 1 + reach(node.child)
+            case s.Historically() | s.Once():
+                return max(0.0, reach(node.child) - samples(node, node.lo, env))
+            case s.Since():
+                return max(reach(node.left), max(0.0, reach(node.right) - samples(node, node.lo, env)))
+            case s.Previous():
                 return max(0.0, reach(node.child) - 1)
             case s.Call() if node.name in names.defs:
                 return reach(names.defs[node.name].body)

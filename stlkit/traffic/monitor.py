@@ -1,8 +1,8 @@
 """Check every vehicle of a scenario against the rules: verdicts, traces and explanations.
 
 A rule `G(body)` is judged by the robustness of its body at each of the ego's frames (the trace);
-its robustness is the minimum of that trace. Rules of any other form are judged by their
-robustness at the ego's first frame. A rule made only of the built-in traffic predicates is
+its robustness is the minimum of that trace. A rule of any other form is judged the same way,
+with the whole formula as its body: at each frame, and by the minimum. A rule made only of the built-in traffic predicates is
 clipped to [-1, 1], their common scale; a rule with comparisons of its own is reported in the SI
 units of its margins, unclipped (docs/language.md).
 

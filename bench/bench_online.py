@@ -1,0 +1,53 @@
+"""Online monitoring: frames per second per ego for R_G1 + R_I2 + R_I6 in dense traffic.
+
+    python bench/bench_online.py [--density 34] [--seconds 60]
+
+Replays the ego of a generated recording that stays longest, frame by frame, through
+`stlkit.Monitor`, and prints frames per second for each rule alone and for the three together,
+with the mean number of vehicles around per frame and the monitor's window in samples. Then it
+repeats the three rules at the planner's 10 Hz.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from stlkit.planner.sim import resample
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.online import Monitor, frames
+from stlkit.traffic.rulefiles import load_rules
+from stlkit.traffic.world import Scenario
+
+
+def rate(scenario: Scenario, names: list[str]) -> tuple[float, dict[str, int]]:
+    ego = int(scenario.traffic.ids[np.argmax(scenario.traffic.count)])
+    replay = list(frames(scenario, ego))
+    m = Monitor(load_rules(), names, dt=scenario.traffic.dt, road=scenario.road)
+    start = time.perf_counter()
+    for e, others in replay:
+        m.step(e, others)
+    return len(replay) / (time.perf_counter() - start), m._window
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--density", type=float, default=34.0, help="[veh/km/lane]")
+    parser.add_argument("--seconds", type=float, default=60.0, help="[s] recording length")
+    args = parser.parse_args()
+    sc = generate_recording(GeneratorConfig(duration=args.seconds, lanes=3, density=args.density, seed=3), 1)[1]
+    ego = int(sc.traffic.ids[np.argmax(sc.traffic.count)])
+    around = np.mean([len(o["id"]) for _, o in frames(sc, ego)])
+    print(f"# ego {ego}: {sc.traffic.count.max()} frames at 25 Hz, {around:.1f} vehicles around per frame")
+    for names in (["R_G1"], ["R_I2"], ["R_I6"], ["R_G1", "R_I2", "R_I6"]):
+        fps, window = rate(sc, names)
+        print(f"{' + '.join(names):<18} {fps:8.0f} frames/s  window {window}")
+    ten = Scenario(sc.road, resample(sc.traffic, 0.1), sc.source)
+    fps, window = rate(ten, ["R_G1", "R_I2", "R_I6"])
+    print(f"{'three rules, 10 Hz':<18} {fps:8.0f} frames/s  window {window}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,212 @@
+"""Online monitoring: the world one frame at a time, each rule's robustness as soon as it is known.
+
+`Monitor.step(ego, others)` takes one frame and returns, for every rule `G(body)`, the robustness
+of its body at the newest frame when the body looks only into the past (every built-in rule),
+and at the frame `delay[rule]` samples back when it has bounded future operators: a window
+[t + a, t + b] is closed, hence its value final, b samples after t. A rule of another form is
+judged frame by frame as a whole, as `check` judges it.
+
+State. The monitor keeps the last K frames, K = past reach + future reach + 1 of the rule that
+looks furthest, in ring buffers with one row per vehicle slot; a vehicle keeps its slot while it
+is seen within the last K frames, and a slot is reused only once its occupant has left the whole
+window, so no window mixes two vehicles. Each frame evaluates every rule with the offline
+evaluator on its own window (its own K), so the cost of a frame is O(K · vehicles) whatever the
+length of the history, and the values are those of `check` on the same trace: the window holds
+every sample the value depends on. The robustness of the rule so far, the minimum of everything
+reported (unbounded `G`), is O(1) state. Unbounded windows inside a body (`O[0, inf]`, `H`,
+`S` without bound, `F`, `U` without bound) would need the whole history and are refused.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from stlkit.errors import UsageError
+from stlkit.lang.horizon import future_reach, past_reach
+from stlkit.lang.program import RuleSet, judged_body
+from stlkit.lang.registry import Trace
+from stlkit.traffic.monitor import CompiledRule, compile_rules
+from stlkit.traffic.rulefiles import load_rules
+from stlkit.traffic.traces import first_row, vehicle_signals
+from stlkit.traffic.world import CHANNELS, Road
+
+__all__ = ["Monitor", "FRAME_FIELDS"]
+
+#: What a frame gives of the ego and of every other vehicle: the road-frame channels ([m], [m/s],
+#: [m/s²], [rad]) and the size [m]. `heading` may be left out (atan2(vy, vx) then), `ax` and `ay` too (0).
+FRAME_FIELDS = (*CHANNELS, "length", "width")
+_DEFAULTS = {"ax": 0.0, "ay": 0.0}
+
+
+class Monitor:
+    """Each rule's robustness frame by frame, with state bounded by the rules' windows.
+
+    rules: a RuleSet (default: the built-in rules); names: the rules to monitor (default: the
+    rule set's default rules); dt [s] the frame period; road the carriageway; params: overrides
+    of the rules' params; rotated: vehicles occupy the box around their rectangle at their heading
+    (False: the box is length × width as given, as highD records it).
+    """
+
+    def __init__(self, rules: RuleSet | None = None, names: Sequence[str] | None = None, *, dt: float,
+                 road: Road, params: Mapping[str, float] | None = None, rotated: bool = True) -> None:
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise UsageError(f"dt must be a positive number of seconds, got {dt!r}")
+        self.rules = rules or load_rules()
+        self.names = list(names) if names else self.rules.default_rules()
+        self.dt, self.road, self.rotated = float(dt), road, rotated
+        known = self.rules.names(self.rules.registry, params)
+        self._compiled: list[CompiledRule] = compile_rules(self.rules, self.names, self.dt, params)
+        self.delay: dict[str, int] = {}
+        self._window: dict[str, int] = {}
+        for rule in self._compiled:
+            body = judged_body(self.rules.rules[rule.name].body)
+            past, future = past_reach(body, self.dt, known), future_reach(body, self.dt, known)
+            if math.isinf(past) or math.isinf(future):
+                raise UsageError(f"rule {rule.name} has an unbounded window inside it; online monitoring needs "
+                                 f"bounded windows (past reach {past:g}, future reach {future:g} samples)")
+            self.delay[rule.name] = int(future)
+            self._window[rule.name] = int(past + future) + 1
+        self._K = max(self._window.values(), default=1)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+
+    def reset(self) -> None:
+        """Forget every frame: the next one is the ego's first."""
+        K, C = self._K, len(FRAME_FIELDS)
+        self.frame = -1  # index of the newest frame
+        self._ego = np.full((C, K), np.nan)  # (C, K) ring over time
+        self._others = np.full((C, 0, K), np.nan)  # (C, S, K) ring over time, one row per slot
+        self._seen = np.zeros((0, K), dtype=bool)  # (S, K) which slot holds a vehicle at which frame
+        self._slot_ids = np.zeros(0, dtype=np.int64)  # (S,) the id a slot holds, or last held
+        self.so_far = {name: math.inf for name in self.names}  # min of everything reported
+
+    def step(self, ego: Mapping[str, float], others: Mapping[str, np.ndarray] | None = None) -> dict[str, float]:
+        """Take the newest frame; each rule's robustness at the frame it is now known for (NaN
+        while the first frame's future windows are still open).
+
+        ego: scalar fields (FRAME_FIELDS); others: arrays (N,) of the same fields and "id".
+        """
+        self.frame += 1
+        col = self.frame % self._K
+        self._ego[:, col] = _fields(ego, "the ego")
+        ids, values = _vehicles(others)
+        self._place(ids, values, col)
+        traces: dict[int, Trace] = {}  # rules with windows of one length share a trace and its signals
+        return {rule.name: self._value(rule, traces) for rule in self._compiled}
+
+    def _place(self, ids: np.ndarray, values: np.ndarray, col: int) -> None:
+        """Write the frame's vehicles into their slots at ring column col (new vehicles get free slots)."""
+        self._seen[:, col] = False
+        self._others[:, :, col] = np.nan
+        live = self._seen.any(axis=1)  # (S,) slots whose vehicle is still inside the window
+        order = np.argsort(self._slot_ids[live], kind="stable")
+        live_slots = np.flatnonzero(live)[order]
+        live_ids = self._slot_ids[live_slots]
+        at = np.searchsorted(live_ids, ids)
+        known = (at < len(live_ids)) & (live_ids[np.minimum(at, len(live_ids) - 1)] == ids) if len(live_ids) else \
+            np.zeros(len(ids), dtype=bool)
+        slots = np.empty(len(ids), dtype=np.int64)
+        slots[known] = live_slots[at[known]]
+        free = np.flatnonzero(~live)
+        new = int((~known).sum())
+        if new > len(free):
+            self._grow(new - len(free))
+            free = np.flatnonzero(~self._seen.any(axis=1))
+        slots[~known] = free[:new]
+        self._slot_ids[slots[~known]] = ids[~known]
+        if new:  # a reused slot forgets its previous occupant entirely
+            self._others[:, slots[~known], :] = np.nan
+        self._seen[slots, col] = True
+        self._others[:, slots, col] = values
+
+    def _grow(self, extra: int) -> None:
+        n = max(extra, len(self._slot_ids), 8)
+        C, K = self._others.shape[0], self._K
+        self._others = np.concatenate([self._others, np.full((C, n, K), np.nan)], axis=1)
+        self._seen = np.concatenate([self._seen, np.zeros((n, K), dtype=bool)])
+        self._slot_ids = np.concatenate([self._slot_ids, np.full(n, -1, dtype=np.int64)])
+
+    # ------------------------------------------------------------------ evaluation
+
+    def _value(self, rule: CompiledRule, traces: dict[int, Trace]) -> float:
+        name, delay = rule.name, self.delay[rule.name]
+        if self.frame < delay:
+            return math.nan
+        T = min(self._window[name], self.frame + 1)
+        if T not in traces:
+            traces[T] = self._trace(T)
+        out = np.asarray(rule.evaluate(traces[T]), dtype=float)
+        value = float(out[..., out.shape[-1] - 1 - delay])
+        value = float(np.clip(value, -1.0, 1.0)) if rule.scaled else value
+        if not math.isnan(value):
+            self.so_far[name] = min(self.so_far[name], value)
+        return value
+
+    def _trace(self, T: int) -> Trace:
+        """The trace of the last T frames: ego (T,) and the vehicles seen in them (N, T)."""
+        cols = (self.frame - T + 1 + np.arange(T)) % self._K  # (T,) ring columns, oldest first
+        seen = self._seen[:, cols]  # (S, T)
+        rows = np.flatnonzero(seen.any(axis=1))  # (N,)
+        present = seen[rows]
+        others = self._others[:, rows][:, :, cols]  # (C, N, T)
+        ego = self._ego[:, cols][:, None, :]  # (C, 1, T)
+        length, width = FRAME_FIELDS.index("length"), FRAME_FIELDS.index("width")
+
+        def signals(block: np.ndarray, present: np.ndarray):
+            channel = {name: block[i] for i, name in enumerate(CHANNELS)}
+            size = lambda i: np.nanmax(np.where(present, block[i], np.nan), axis=1, initial=0.0)  # (N,)
+            return vehicle_signals(channel.__getitem__, size(length), size(width), present, self.rotated)
+
+        ego_signals = first_row(signals(ego, np.ones((1, T), dtype=bool)))
+        return Trace(ego_signals, signals(others, present), present, context=self.road)
+
+
+def _fields(frame: Mapping[str, float], who: str) -> np.ndarray:
+    """(C,) the FRAME_FIELDS of one vehicle."""
+    return np.array([_field(frame, name, who) for name in FRAME_FIELDS], dtype=float)
+
+
+def _field(frame: Mapping, name: str, who: str):
+    if name in frame:
+        return frame[name]
+    if name == "heading" and "vx" in frame and "vy" in frame:
+        return np.arctan2(frame["vy"], frame["vx"])
+    if name in _DEFAULTS:
+        return np.zeros_like(np.asarray(frame["x"], dtype=float)) + _DEFAULTS[name] if "x" in frame else 0.0
+    raise UsageError(f"{who} lacks {name!r}; a frame gives {', '.join(FRAME_FIELDS)}")
+
+
+def _vehicles(others: Mapping[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """The ids (N,) and fields (C, N) of the other vehicles of a frame."""
+    if not others or len(np.atleast_1d(others.get("id", []))) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros((len(FRAME_FIELDS), 0))
+    if "id" not in others:
+        raise UsageError("the other vehicles lack 'id'")
+    ids = np.asarray(others["id"]).astype(np.int64).ravel()
+    if len(np.unique(ids)) != len(ids):
+        raise UsageError("the other vehicles of a frame must have distinct ids")
+    values = np.array([np.broadcast_to(np.asarray(_field(others, name, "the other vehicles"), dtype=float),
+                                       ids.shape) for name in FRAME_FIELDS])
+    return ids, values
+
+
+def frames(scenario, ego_id: int):
+    """The frames of a recorded ego as `Monitor.step` takes them: (ego, others) per sample of its
+    track, with every other vehicle present at that sample. For replaying a recording online."""
+    tr = scenario.traffic
+    k = tr.index_of(int(ego_id))
+    t0, t1 = int(tr.start[k]), int(tr.end[k])
+    others = np.flatnonzero((tr.start < t1) & (tr.end > t0) & (np.arange(tr.num_vehicles) != k))
+    d = tr.window(t0, t1, others)
+    e = tr.window(t0, t1, np.array([k]))
+    for t in range(t1 - t0):  # the caller's loop over time: one frame at a time is the point
+        on = d.present[:, t]
+        ego = {name: float(getattr(e, name)[0, t]) for name in CHANNELS}
+        ego.update(length=float(e.length[0]), width=float(e.width[0]))
+        frame = {name: getattr(d, name)[on, t] for name in CHANNELS}
+        frame.update(id=d.ids[on], length=d.length[on], width=d.width[on])
+        yield ego, frame

@@ -1,0 +1,116 @@
+"""The online monitor: frame by frame it gives what `check` gives on the whole trace, with state
+bounded by the rules' windows."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from stlkit.errors import UsageError
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.monitor import check
+from stlkit.traffic.online import Monitor, frames
+from stlkit.traffic.rulefiles import load_rules
+
+
+@functools.lru_cache(maxsize=None)
+def recording(seed: int):
+    config = GeneratorConfig(duration=12.0, lanes=3, density=24.0, cut_ins=0.9, congested_left=6.0, seed=seed)
+    return generate_recording(config, 1)[1]
+
+
+def online(scenario, ego_id, rules=None, names=None):
+    m = Monitor(rules, names, dt=scenario.traffic.dt, road=scenario.road)
+    out = {name: [] for name in m.names}
+    for ego, others in frames(scenario, ego_id):
+        for name, value in m.step(ego, others).items():
+            out[name].append(value)
+    return m, {name: np.array(v) for name, v in out.items()}
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 3), st.floats(0.0, 1.0))
+def test_the_builtin_rules_online_equal_the_offline_trace(seed, which):
+    """Every frame of every built-in default rule, for an ego picked among the recording's vehicles."""
+    sc = recording(seed)
+    ego = int(sc.traffic.ids[min(int(which * sc.traffic.num_vehicles), sc.traffic.num_vehicles - 1)])
+    m, values = online(sc, ego)
+    offline = {v.rule: v for v in check(sc, load_rules(), ego=[ego])}
+    for name in m.names:
+        np.testing.assert_array_equal(values[name], offline[name].trace)
+        assert m.so_far[name] == pytest.approx(offline[name].robustness, abs=0) or np.isnan(offline[name].robustness)
+
+
+def test_a_long_ego_among_many_passing_vehicles_never_mixes_two_in_a_slot():
+    sc = recording(1)
+    ego = int(sc.traffic.ids[np.argmax(sc.traffic.count)])
+    m, values = online(sc, ego, names=["R_G1"])
+    np.testing.assert_array_equal(values["R_G1"], check(sc, load_rules(), ego=[ego], rule_names=["R_G1"])[0].trace)
+    passing = len(set().union(*(set(o["id"].tolist()) for _, o in frames(sc, ego))))
+    assert (m._slot_ids >= 0).sum() < passing  # slots were reused
+    assert m._others.shape[2] == m._window["R_G1"] == 77  # O[0, 3 s] at 25 Hz, one more for P, the newest frame
+
+
+RULES = """
+rule SOON "a bounded future window" (test):
+    G(F[0, 0.2 s](speed > 25 m/s) | lane >= 1)
+rule FIRST "judged at the first frame" (test):
+    F[0.4 s, 0.8 s](speed > 20 m/s)
+rule AGO "a past window inside a quantifier" (test):
+    G(forall x: O[0.2 s, 1 s](x.speed > ego.speed) -> in_front_of(ego, x) | !in_front_of(ego, x))
+rule OPEN "an unbounded past window" (test):
+    G(O(speed > 30 m/s) -> speed > 0 m/s)
+"""
+
+
+@pytest.fixture(scope="module")
+def rules(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rules") / "online.stl"
+    path.write_text(RULES)
+    return load_rules(path)
+
+
+def test_a_future_window_is_reported_once_it_has_closed(rules):
+    sc = recording(2)
+    ego = int(sc.traffic.ids[np.argmax(sc.traffic.count)])
+    m, values = online(sc, ego, rules, ["SOON", "AGO"])
+    assert m.delay == {"SOON": 5, "AGO": 0}  # 0.2 s at 25 Hz
+    offline = {v.rule: v.trace for v in check(sc, rules, ego=[ego], rule_names=["SOON", "AGO"])}
+    a = values["SOON"]
+    assert np.isnan(a[:5]).all()
+    np.testing.assert_array_equal(a[5:], offline["SOON"][:-5])  # frame t's value arrives at t + 5
+    np.testing.assert_array_equal(values["AGO"], offline["AGO"])
+
+
+def test_a_rule_of_another_form_is_judged_frame_by_frame_as_check_judges_it(rules):
+    sc = recording(0)
+    ego = int(sc.traffic.ids[np.argmax(sc.traffic.count)])
+    m, values = online(sc, ego, rules, ["FIRST"])
+    assert m.delay == {"FIRST": 20}  # 0.8 s at 25 Hz
+    trace = check(sc, rules, ego=[ego], rule_names=["FIRST"])[0].trace
+    assert np.isnan(values["FIRST"][:20]).all()
+    np.testing.assert_array_equal(values["FIRST"][20:], trace[:-20])
+
+
+def test_an_unbounded_window_inside_a_rule_is_refused(rules):
+    with pytest.raises(UsageError, match="rule OPEN has an unbounded window inside it"):
+        Monitor(rules, ["OPEN"], dt=0.04, road=recording(0).road)
+
+
+def test_a_frame_without_a_field_is_refused():
+    m = Monitor(dt=0.04, road=recording(0).road)
+    with pytest.raises(UsageError, match="the ego lacks 'length'"):
+        m.step({"x": 0.0, "y": 1.0, "vx": 30.0, "vy": 0.0, "width": 1.8})
+    ego = {"x": 0.0, "y": 1.0, "vx": 30.0, "vy": 0.0, "length": 4.5, "width": 1.8}
+    with pytest.raises(UsageError, match="distinct ids"):
+        m.step(ego, {"id": np.array([3, 3]), **{k: np.array([v, v]) for k, v in ego.items()}})
+
+
+def test_a_lone_ego_is_monitored_with_heading_and_accelerations_filled_in():
+    m = Monitor(dt=0.04, road=recording(0).road, names=["R_G1", "R_I2", "R_I6"])
+    out = m.step({"x": 10.0, "y": 1.8, "vx": 30.0, "vy": 0.0, "length": 4.5, "width": 1.8})
+    assert out == {"R_G1": 1.0, "R_I2": 1.0, "R_I6": 1.0}  # no one around, no sign: +inf, clipped
