@@ -16,11 +16,12 @@ import argparse
 import importlib
 import importlib.util
 import sys
+import warnings
 
 from stlkit.errors import StlError, UsageError
 
 #: The commands of stlkit.commands; the others come from the entry-point group GROUP.
-COMMANDS = ("parse", "eval", "check", "generate")
+COMMANDS = ("parse", "eval", "check", "generate", "convert")
 GROUP = "stlkit.commands"
 
 
@@ -72,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     # Rule files nest formulas as deep as their authors write them; Python 3.11 keeps deep Python
     # recursion off the C stack, so a higher limit is safe, and what still exceeds it is an error.
     sys.setrecursionlimit(max(sys.getrecursionlimit(), 20000))
+    warnings.showwarning = lambda message, *_: print(f"stlkit {args.command}: warning: {message}", file=sys.stderr)
     try:
         missing = _missing(args._module)
         if missing:

@@ -23,9 +23,12 @@ from stlkit.errors import DataError, UsageError
 from stlkit.traffic.commonroad import commonroad_io
 from stlkit.traffic.files import replacing
 
-__all__ = ["DECIMALS", "MEDIAN", "write_commonroad"]
+__all__ = ["DECIMALS", "ANGLE_DECIMALS", "MEDIAN", "write_commonroad"]
 
-DECIMALS = 6  # values are rounded to 1e-6 (m, m/s, rad) before commonroad-io writes them
+DECIMALS = 6  # values are rounded to 1e-6 (m, m/s, m/s²) before commonroad-io writes them
+#: Orientations keep 12 decimals: a vehicle's box extents follow from its heading, and highD rounds
+#: them to 0.01 m, so a heading off by 1e-6 rad would tip some of them to the next centimetre.
+ANGLE_DECIMALS = 12
 MEDIAN = 4.5  # [m] between neighbouring carriageways, as in the highD layout
 SIGN_OFFSET = 1.0  # [m] a sign stands this far right of the carriageway
 
@@ -77,7 +80,7 @@ def write_commonroad(scenarios, path: str | Path, *, force: bool = False) -> Non
         _add_vehicles(cr, s, place, turn, str(path))
         edges = place(np.array([[s.road.x_min, b[0]], [s.road.x_min, b[-1]]]))[:, 1]
         top = float(max(edges.max(), top if top is not None else -np.inf))
-    kwargs = {"author": "stlkit", "affiliation": "", "source": "stlkit", "tags": set(), "decimal_precision": 10}
+    kwargs = {"author": "stlkit", "affiliation": "", "source": "stlkit", "tags": set(), "decimal_precision": 15}
     if "file_format" in inspect.signature(CommonRoadFileWriter.__init__).parameters:
         from commonroad.common.util import FileFormat
 
@@ -155,6 +158,25 @@ def _obstacle_type(vehicle_class: str):
     return ObstacleType.UNKNOWN
 
 
+def _heading(t) -> np.ndarray:
+    """The orientation to write for every row (R,) [rad].
+
+    CommonRoad has no recorded boxes, only a rectangle at an orientation. Where the traffic records
+    boxes (highD: the drone's axis-aligned box, `Traffic.box`), the orientation is the one whose
+    rotated rectangle has the recorded box's width across the road (on the side the heading turns
+    to), so that reading the file back gives the same boxes; elsewhere it is the heading.
+    """
+    if t.box is None:
+        return t.heading
+    k = t.row_vehicle
+    L, W = t.length[k], t.width[k]
+    # L sin θ + W cos θ = box width, for 0 <= θ <= atan(L / W): θ = asin(box / hypot(L, W)) - atan2(W, L).
+    ratio = np.clip(t.box[:, 1] / np.hypot(L, W), 0.0, 1.0)
+    theta = np.clip(np.arcsin(ratio) - np.arctan2(W, L), 0.0, None)
+    return np.copysign(theta, t.heading) * np.where(np.cos(t.heading) < 0, -1.0, 1.0) + \
+        np.where(np.cos(t.heading) < 0, np.pi, 0.0)
+
+
 def _add_vehicles(cr, scenario, place, turn: int, file: str) -> None:
     from commonroad.prediction.prediction import TrajectoryPrediction
     from commonroad.scenario.obstacle import DynamicObstacle
@@ -162,12 +184,12 @@ def _add_vehicles(cr, scenario, place, turn: int, file: str) -> None:
     from commonroad.scenario.trajectory import Trajectory
 
     t = scenario.traffic
-    h = t.heading
+    h = _heading(t)
     c, s = np.cos(h), np.sin(h)
     # Vehicle-frame components (rotation-invariant) and the file's orientation, all rows (R,) at once.
     lon_v, lat_v = np.round(t.vx * c + t.vy * s, DECIMALS) + 0.0, np.round(-t.vx * s + t.vy * c, DECIMALS) + 0.0
     lon_a, lat_a = np.round(t.ax * c + t.ay * s, DECIMALS) + 0.0, np.round(-t.ax * s + t.ay * c, DECIMALS) + 0.0
-    theta = np.round(np.angle(np.exp(1j * (h + np.pi * turn))), DECIMALS) + 0.0
+    theta = np.round(np.angle(np.exp(1j * (h + np.pi * turn))), ANGLE_DECIMALS) + 0.0
     xy = place(np.c_[t.x, t.y])
     steps = t.row_sample
     single = [int(i) for i in t.ids[t.count == 1]]

@@ -1,7 +1,8 @@
 """Find and read recordings in any supported format, by their file names.
 
 `NN_tracks.csv` is a highD recording (with its two meta files beside it); any other `.csv` is a
-plain trajectory file with its road sidecar. A folder stands for every recording in it.
+plain trajectory file with its road sidecar; a `.xml` file is a CommonRoad scenario (read with
+commonroad-io, the extra stlkit[commonroad]). A folder stands for every recording in it.
 """
 
 from __future__ import annotations
@@ -9,10 +10,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from stlkit.errors import DataError, UsageError
+from stlkit.traffic.commonroad import is_commonroad
 from stlkit.traffic.tables import first_line
 from stlkit.traffic.world import Scenario
 
-__all__ = ["is_highd", "recording_files", "read_scenarios", "input_signals", "frame0"]
+__all__ = ["is_highd", "is_commonroad", "recording_files", "read_scenarios", "input_signals", "frame0"]
 
 
 def is_highd(path: Path) -> bool:
@@ -26,8 +28,10 @@ def recording_files(path: str | Path) -> list[Path]:
         found = sorted(path.glob("*_tracks.csv"))
         found += sorted(p for p in path.glob("*.csv") if not p.name.endswith(("_tracks.csv", "_tracksMeta.csv",
                                                                                 "_recordingMeta.csv")))
+        found += sorted(p for p in path.glob("*.xml"))
         if not found:
-            raise UsageError(f"{path}: the folder holds no recordings (NN_tracks.csv or plain trajectory .csv)")
+            raise UsageError(f"{path}: the folder holds no recordings (NN_tracks.csv, plain trajectory .csv or "
+                             "CommonRoad .xml)")
         return found
     if not path.exists():
         raise DataError("file not found", file=str(path))
@@ -43,6 +47,10 @@ def read_scenarios(path: str | Path) -> list[Scenario]:
         from stlkit.traffic.highd import read_recording
 
         return read_recording(path)
+    if is_commonroad(path):
+        from stlkit.traffic.commonroad import read_commonroad
+
+        return read_commonroad(path)
     from stlkit.traffic.plaincsv import read_plain
 
     return [read_plain(path)]
@@ -59,6 +67,8 @@ def input_signals(paths) -> list[str]:
         path = Path(path)
         if is_highd(path):
             names = list(DERIVED_TRACKS) + list(META_SIGNALS)
+        elif is_commonroad(path):  # a CommonRoad scenario has no columns of its own
+            names = []
         else:
             names = first_line(path).split(",")
             names = [n for n in names if n not in COLUMNS]
