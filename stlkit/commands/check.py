@@ -33,7 +33,11 @@ def add_arguments(p) -> None:
                         "decided the robustness, and every atom's value (both sides of a comparison)")
     p.add_argument("--plot", metavar="FILE.png", help="plot each rule's robustness over time for the egos")
     p.add_argument("--top", type=int, default=20, metavar="N", help="violations listed in the table (default 20)")
-    p.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes for a folder")
+    p.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes on this machine (at most "
+                   "its cores); fewer recordings than jobs are split by ego")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run the recordings (or blocks of egos) on the Dask "
+                   "cluster whose scheduler is at ADDRESS, e.g. tcp://10.0.0.5:8786; its workers need stlkit and "
+                   "the files at the same paths (stlkit[dask])")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -75,10 +79,9 @@ def run(args) -> int:
     import json
     import os
     import sys
-    from concurrent.futures import ProcessPoolExecutor
 
     from stlkit.errors import UsageError
-    from stlkit.traffic.batch import check_file, make_options, merge, print_table, validate_rules
+    from stlkit.traffic.batch import make_options, merge, print_table, validate_rules
     from stlkit.traffic.recordings import recording_files
     from stlkit.traffic.report import document, provenance, rows
 
@@ -100,16 +103,13 @@ def run(args) -> int:
                            explain=args.explain, trace=args.trace, plot=bool(args.plot), finite=args.finite,
                            plugins=args.plugin)
     rules = validate_rules(options)
-    # Work items: each file whole, or, for fewer files than jobs, each file split by ego.
-    parts = args.jobs if len(files) < args.jobs else 1
-    items = [(f, (i, parts)) for f in files for i in range(parts)]
     show = not args.quiet and sys.stderr.isatty()
-    if args.jobs > 1:
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            done = pool.map(check_file, [f for f, _ in items], [options] * len(items), [p for _, p in items])
-            pieces = list(_progress(done, len(items), show))
+    if args.scheduler:
+        from stlkit.traffic.cluster import check_on_cluster
+
+        pieces = check_on_cluster(args.scheduler, files, options)
     else:
-        pieces = [check_file(f, options, p) for f, p in _progress(items, len(items), show)]
+        pieces = _check_here(files, options, args.jobs, show)
     reports = merge(pieces, options["rule"])
     if args.plot:
         from stlkit.traffic.plots import plot_robustness
@@ -136,6 +136,20 @@ def run(args) -> int:
             print_table(report, args.top, args.explain)
     violated = any(item["verdict"] == "violated" for r in reports for item in r["results"])
     return 1 if violated else 0
+
+
+def _check_here(files: list[str], options: dict, jobs: int, show: bool) -> list[dict]:
+    """Check on this machine, in `jobs` worker processes where there is more than one."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from stlkit.traffic.batch import check_file, work_items
+
+    items = work_items(files, jobs)
+    if jobs == 1:
+        return [check_file(f, options, p) for f, p in _progress(items, len(items), show)]
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        done = pool.map(check_file, [f for f, _ in items], [options] * len(items), [p for _, p in items])
+        return list(_progress(done, len(items), show))
 
 
 def _progress(items, total: int, show: bool):

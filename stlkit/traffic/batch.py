@@ -72,6 +72,13 @@ def validate_rules(options) -> RuleSet:
     return rules
 
 
+def work_items(files: list[str], workers: int) -> list[tuple[str, tuple[int, int]]]:
+    """(file, part) to check: each file whole, or, for fewer files than workers, each split into
+    parts of every n-th ego, so that every worker has work."""
+    parts = max(1, workers // len(files)) if len(files) < workers else 1
+    return [(f, (i, parts)) for f in files for i in range(parts)]
+
+
 def check_file(path: str, options: dict, part: tuple[int, int] = (0, 1)) -> dict:
     """Check one recording file, or its `part` = (i, n): every n-th ego from the i-th.
 
