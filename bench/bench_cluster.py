@@ -3,7 +3,7 @@
     python bench/bench_cluster.py [--recordings 4] [--duration 120] [--workers 2]
 
 Writes seeded recordings into a temporary folder, then times the same `stlkit check FOLDER`
-with `--jobs 1` and on a Dask LocalCluster of `--workers` single-threaded worker processes
+with `--jobs 1`, with `--jobs WORKERS` and on a Dask LocalCluster of `--workers` single-threaded worker processes
 (started before the clock runs), and prints both times, the speed-up, and that the reports agree.
 """
 
@@ -51,10 +51,13 @@ def main() -> None:
             write_recording(scenarios, folder / f"{n:02d}_tracks.csv")
         print(f"# {os.cpu_count()} cores; {args.recordings} recordings of {args.duration:g} s, {vehicles} vehicles")
         one, doc_one = timed(str(folder), "--jobs", "1")
+        local, doc_local = timed(str(folder), "--jobs", str(args.workers))
         with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster:
             dask, doc_dask = timed(str(folder), "--scheduler", cluster.scheduler_address)
         print(f"--jobs 1            {one:7.2f} s")
+        print(f"--jobs {args.workers}            {local:7.2f} s   speed-up {one / local:.2f}x   "
+              f"reports equal: {doc_one == doc_local}")
         print(f"Dask, {args.workers} workers     {dask:7.2f} s   speed-up {one / dask:.2f}x   "
               f"reports equal: {doc_one == doc_dask}")
 
