@@ -21,9 +21,9 @@ def graph_arrays(env, k: int) -> dict[str, np.ndarray]:
     tr = env.scenario.traffic
     others = tr.window(k, k + 1, np.flatnonzero((tr.start <= k) & (tr.end > k)))  # (N, 1)
     e = env.ego(k)
-    states = StateBatch.from_dense(env.scenario.road, others, np.zeros(1, np.int64), x=e.x, y=e.y, vx=e.vx, vy=e.vy,
-                                   ax=e.ax, yaw_rate=e.yaw_rate, heading=e.heading, goal_x=env.setup.goal_x,
-                                   goal_y=env.setup.ego.y)
+    states = StateBatch.from_dense(env.scenario.road, others, np.zeros(1, np.int64), **{n: np.array([v]) for n, v in (
+        ("x", e.x), ("y", e.y), ("vx", e.vx), ("vy", e.vy), ("ax", e.ax), ("yaw_rate", e.yaw_rate),
+        ("heading", e.heading), ("goal_x", env.setup.goal_x), ("goal_y", env.setup.ego.y))})  # (1,) each
     g = build_graph(states)
     return {name: getattr(g, name).numpy().copy() for name in ("x", "edge_index", "edge_attr", "batch", "ego_index",
                                                                 "ego_attr")}

@@ -79,7 +79,7 @@ def road_frame(hw_road: Any, signs: Sequence[Sign] = (), speed_limit: float | No
     lanes = hw_road.network.lanes_list()
     if not lanes:
         raise ValueError("the highway-env road has no lanes")
-    bad = sorted({type(lane).__name__ for lane in lanes if not isinstance(lane, StraightLane)})
+    bad = sorted({type(lane).__name__ for lane in lanes if type(lane) is not StraightLane})  # SineLane is a subclass
     if bad:
         raise ValueError(f"RuleMonitor needs a straight carriageway; this road has {', '.join(bad)} lanes "
                          "(highway-v0 and highway-fast-v0 work)")
@@ -91,7 +91,7 @@ def road_frame(hw_road: Any, signs: Sequence[Sign] = (), speed_limit: float | No
     width = np.array([lanes[i].width for i in index], float)
     lo, hi = centre - width / 2, centre + width / 2
     if not np.allclose(hi[:-1], lo[1:], atol=1e-6):
-        raise ValueError(f"the lanes at highway-env y = {centre.tolist()} m do not adjoin")
+        raise ValueError(f"RuleMonitor needs adjoining lanes; those at highway-env y = {centre.tolist()} m are not")
     y0 = float(hi[-1])
     bounds = tuple(float(b) for b in y0 - np.append(lo, hi[-1])[::-1])  # (L + 1,) increasing, 0 at the right edge
     road = Road(bounds, float(start[:, 0].min()), float(end[:, 0].max()), tuple(signs), speed_limit)

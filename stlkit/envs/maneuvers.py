@@ -8,8 +8,10 @@ planner can see, and an agent learns the rules on top of a driver that already d
 
 Two action spaces:
 
-- `DiscreteManeuvers`: Discrete(3·S), action = lane·S + speed, lane 0 keep, 1 left, 2 right (a lane
-  change beyond the road's edge keeps the lane), speed the index of one of S speed levels [m/s].
+- `DiscreteManeuvers`: Discrete(3·S), action = lane·S + speed, lane 0 keep, 1 left, 2 right, speed
+  the index of one of S speed levels [m/s]. As in highway-env's DiscreteMetaAction the lanes are
+  relative to the lane the ego is heading for, so "keep" goes on with a lane change begun before;
+  the target stays within one lane of the lane the ego is in, and on the road.
 - `ContinuousManeuvers`: Box (2,), [lateral offset from the centre of the ego's lane [m], > 0 to
   the left; target speed [m/s]].
 """
@@ -46,12 +48,14 @@ class DiscreteManeuvers:
     def space(self) -> spaces.Discrete:
         return spaces.Discrete(len(LANE_CHOICES) * len(self.speed_levels))
 
-    def target(self, action, road: Road, y: float) -> tuple[float, float]:
-        """(target y [m], target speed [m/s]) of an action for the ego at lateral position y."""
+    def target(self, action, road: Road, y: float, heading_for: int | None = None) -> tuple[float, float, int]:
+        """(target y [m], target speed [m/s], target lane) of an action for the ego at lateral position
+        y [m] heading for lane `heading_for` (default: the lane it is in)."""
         lane_choice, speed = divmod(int(action), len(self.speed_levels))
-        lane = _lane(road, y) + (0, 1, -1)[lane_choice]
-        lane = min(max(lane, 0), road.num_lanes - 1)
-        return float(road.centres[lane]), float(self.speed_levels[speed])
+        here = _lane(road, y)
+        lane = (here if heading_for is None else heading_for) + (0, 1, -1)[lane_choice]
+        lane = min(max(lane, here - 1, 0), here + 1, road.num_lanes - 1)
+        return float(road.centres[lane]), float(self.speed_levels[speed]), lane
 
     def describe(self, action) -> str:
         lane_choice, speed = divmod(int(action), len(self.speed_levels))
@@ -70,10 +74,12 @@ class ContinuousManeuvers:
         return spaces.Box(np.array([-self.max_offset, 0.0], np.float32),
                           np.array([self.max_offset, self.max_speed], np.float32), dtype=np.float32)
 
-    def target(self, action, road: Road, y: float) -> tuple[float, float]:
+    def target(self, action, road: Road, y: float, heading_for: int | None = None) -> tuple[float, float, int]:
+        """(target y [m], target speed [m/s], the lane of that y); `heading_for` plays no part."""
         a = np.clip(np.asarray(action, dtype=float).reshape(2), self.space.low, self.space.high)
         lo, hi = road.centres[0], road.centres[-1]
-        return float(np.clip(road.centres[_lane(road, y)] + a[0], lo, hi)), float(a[1])
+        target = float(np.clip(road.centres[_lane(road, y)] + a[0], lo, hi))
+        return target, float(a[1]), _lane(road, target)
 
 
 @dataclass(frozen=True)

@@ -94,8 +94,8 @@ class ReplayGym(gymnasium.Env):
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        rule_set, names = choose_rules(rules)
         config = config or EnvConfig()
+        rule_set, names = choose_rules(rules if rules is not None else config.rules)
         config = EnvConfig(**{**config.__dict__, "rules": names})
         self.replay = ReplayEnv(load_recordings(recording), planner or Planner(PlannerConfig(level=level)), config,
                                 rules=rule_set)
@@ -116,12 +116,14 @@ class ReplayGym(gymnasium.Env):
         self.detection_range = float(rule_set.param_values().get("detection_range",
                                                                  builtin_params()["detection_range"]))
         self._obs = None
+        self._lane: int | None = None
 
     # ------------------------------------------------------------------ gymnasium API
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._obs, info = self.replay.reset(seed=seed, options=options)
+        self._lane = None  # the lane a discrete action heads for: at first the ego's own
         return self._encode(), self._info(info, plan=None)
 
     def step(self, action):
@@ -131,7 +133,7 @@ class ReplayGym(gymnasium.Env):
         if action is None:
             plan = r.planner.plan(situation)
         else:
-            y, v = self.maneuvers.target(action, r.scenario.road, self._obs.ego.y)
+            y, v, self._lane = self.maneuvers.target(action, r.scenario.road, self._obs.ego.y, self._lane)
             plan = commanded(r.planner, y, v, self.command_weight).plan(situation)
         self._obs, _, terminated, truncated, info = r.step(plan.trajectory)
         info = self._info(info, plan)

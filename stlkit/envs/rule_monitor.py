@@ -16,6 +16,7 @@ as a plain trajectory CSV for `stlkit check`, which then reports the same robust
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Mapping
 
 import gymnasium
@@ -56,7 +57,7 @@ class _VehicleIds:
         return out
 
 
-class RuleMonitor(gymnasium.Wrapper):
+class RuleMonitor(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
     """Judge the ego of a highway-env environment by STL rules at every step.
 
     rules: rule names (default: the rules of the rule book, R_G1, R_I6, R_I2), a RuleSet, or rule
@@ -73,7 +74,11 @@ class RuleMonitor(gymnasium.Wrapper):
                  rule_set: RuleSet | str | None = None, rulebook: str | None = None,
                  params: Mapping[str, float] | None = None, no_overtaking=None, speed_limit: float | None = None,
                  base: float = 10.0, record: bool = True, max_history: float = 10.0, margin: float = 0.5) -> None:
-        super().__init__(env)
+        gymnasium.utils.RecordConstructorArgs.__init__(  # so that env.spec can recreate the wrapped stack
+            self, rules=rules, reward=reward, weight=weight, rule_set=rule_set, rulebook=rulebook, params=params,
+            no_overtaking=no_overtaking, speed_limit=speed_limit, base=base, record=record, max_history=max_history,
+            margin=margin)
+        gymnasium.Wrapper.__init__(self, env)
         if reward not in REWARD_MODES:
             raise ValueError(f"reward must be one of {REWARD_MODES}, got {reward!r}")
         self.rule_set, self.names = choose_rules(rules, rule_set)
@@ -151,17 +156,25 @@ class RuleMonitor(gymnasium.Wrapper):
             source["recording_meta"] = {"speedLimit": self.speed_limit}
         return Scenario(self.frame.road, to_traffic(self.log, self.dt), source)
 
+    def export(self, csv_path: str | Path) -> Path:
+        """`stlkit.envs.export_episode(self, csv_path)`: the episode as a plain CSV for `stlkit check`."""
+        from stlkit.envs.export import export_episode
+
+        return export_episode(self, csv_path)
+
     def _info(self, info: dict, rho: dict[str, float]) -> dict:
         ego = self.env.unwrapped.vehicle
         crashed = bool(getattr(ego, "crashed", False))
+        scores = self.rulebook.scores(rho)  # (K,)
+        cost = float(self.rulebook.cost(rho, scores))
         out = dict(info)
         out.update({
             "frame": self.history.count - 1, "ego_id": EGO_ID,
             "robustness": dict(rho),
             "violated": {r: bool(v < 0) for r, v in rho.items()},
-            "rulebook_scores": self.rulebook.scores(rho),
-            "rule_reward": float(self.rulebook.reward(rho)),
-            "cost": self.weight * float(self.rulebook.cost(rho)),
+            "rulebook_scores": scores,
+            "rule_reward": -cost,
+            "cost": self.weight * cost,
             "collision": crashed,
             "collision_with": self._attribution() if crashed else [],
         })

@@ -46,20 +46,19 @@ class RulebookReward:
             ranks.append(rest)
         return RulebookReward(RuleBook(book.name if book else "rules", tuple(ranks)), float(base))
 
-    @property
-    def weights(self) -> np.ndarray:
-        """(K,) the weight of each rank, highest rank first."""
+    def __post_init__(self) -> None:
         K = len(self.book.ranks)
-        return float(self.base) ** np.arange(K - 1, -1, -1, dtype=float)
+        object.__setattr__(self, "weights", float(self.base) ** np.arange(K - 1, -1, -1, dtype=float))  # (K,)
 
     def scores(self, robustness: Mapping[str, float | np.ndarray]) -> np.ndarray:
         """(..., K) violation per rank; NaN robustness (no verdict) counts as no violation."""
-        clean = {r: np.nan_to_num(np.asarray(robustness[r], dtype=float), nan=1.0) for r in self.book.rules}
+        clean = {r: np.where(np.isnan(v), 1.0, v) for r in self.book.rules
+                 for v in (np.asarray(robustness[r], dtype=float),)}
         return rank_scores(self.book, clean)
 
-    def cost(self, robustness: Mapping[str, float | np.ndarray]) -> np.ndarray | float:
-        """Σ_k base^(K-1-k)·s_k ≥ 0; a float for scalar robustness."""
-        c = self.scores(robustness) @ self.weights
+    def cost(self, robustness: Mapping[str, float | np.ndarray], scores: np.ndarray | None = None) -> np.ndarray | float:
+        """Σ_k base^(K-1-k)·s_k ≥ 0 (from `scores` when they are at hand); a float for scalar robustness."""
+        c = (self.scores(robustness) if scores is None else scores) @ self.weights
         return float(c) if np.ndim(c) == 0 else c
 
     def reward(self, robustness: Mapping[str, float | np.ndarray]) -> np.ndarray | float:

@@ -58,20 +58,29 @@ class WindowRules:
     def __call__(self, window: Dense, ego: int, road: Road) -> dict[str, float]:
         """Robustness of every rule at the last column of `window` (N, T) with row `ego` as the ego.
 
-        Every rule is evaluated over the last `capacity` samples (a rule that reaches back less
-        gets more history than it needs, which changes nothing and lets all rules share one trace).
-        The vehicles' boxes are turned by their headings, as `stlkit check` judges every source
-        but highD. A value with no verdict (NaN: no sample to judge) is reported as NaN, as the
+        Each rule is evaluated on the samples its body reads (R_I2 and R_I6 on the newest alone);
+        rules that read as far back share one trace, and so its signals. The vehicles' boxes are
+        turned by their headings, as `stlkit check` judges every source but highD. A value with no verdict (NaN: no sample to judge) is reported as NaN, as the
         check's trace has it.
         """
         N, T = window.present.shape
-        start = max(T - self.capacity, 0)  # the buffer may hold more than the rules need
-        me, them = take(window, np.array([ego]), start), take(window, np.flatnonzero(np.arange(N) != ego), start)
-        # One trace for every rule, so that the signals (boxes, lanes) are computed once per step.
-        trace = Trace(first_row(dense_signals(me, rotated=True)), dense_signals(them, rotated=True), them.present,
-                      context=road)
+        traces: dict[int, Trace] = {}  # one per first sample: rules that reach back as far share signals
         out = {}
         for rule in self.compiled:  # a handful of rules; each is one vectorised evaluation
-            rho = float(np.asarray(rule.evaluate(trace), dtype=float)[..., -1])
+            start = max(T - 1 - self.reach[rule.name], 0)  # as far back as the body reads, no further
+            if start not in traces:
+                traces[start] = self._trace(window, ego, road, start)
+            rho = float(np.asarray(rule.evaluate(traces[start]), dtype=float)[..., -1])
             out[rule.name] = float(np.clip(rho, -1.0, 1.0)) if rule.scaled and not math.isnan(rho) else rho
         return out
+
+    @staticmethod
+    def _trace(window: Dense, ego: int, road: Road, start: int) -> Trace:
+        """The trace of the window from column `start` on, row `ego` as the ego (boxes turned by the heading)."""
+        if ego == 0:  # the monitor's layout: views, no copies
+            me, them = take(window, slice(0, 1), start), take(window, slice(1, None), start)
+        else:
+            N = window.present.shape[0]
+            me, them = take(window, np.array([ego]), start), take(window, np.flatnonzero(np.arange(N) != ego), start)
+        return Trace(first_row(dense_signals(me, rotated=True)), dense_signals(them, rotated=True), them.present,
+                     context=road)

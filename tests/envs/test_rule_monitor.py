@@ -34,7 +34,8 @@ def monitor(**config):
                        speed_limit=27.0)
 
 
-def agree_with_check(env, infos, tmp_path, cli: bool = False):
+def agree_with_check(env, infos, tmp_path):
+    """Export the episode, check it, and compare every frame's robustness with the step's info."""
     from stlkit.envs import export_episode
 
     path = export_episode(env, tmp_path / "episode.csv")
@@ -46,8 +47,6 @@ def agree_with_check(env, infos, tmp_path, cli: bool = False):
         np.testing.assert_array_equal(v.frames, np.arange(len(infos)))
         np.testing.assert_allclose(v.trace, rho[v.rule], rtol=0, atol=1e-12, err_msg=v.rule)
         np.testing.assert_array_equal(v.trace < 0, rho[v.rule] < 0)
-    if cli:  # the command line, which reads the speed limit from the sidecar as a recording's speedLimit
-        return path
     return rho
 
 
@@ -57,6 +56,7 @@ def test_per_step_robustness_equals_stlkit_check_on_the_exported_csv(tmp_path, c
     rho = agree_with_check(env, infos, tmp_path)
     assert min(rho["R_I6"]) < 0 < max(rho["R_I6"])  # the lane changes to the left in the zone break R_I6
     assert min(rho["R_G3"]) < 0  # faster than 27 m/s
+    # The command line reads the speed limit from the sidecar, as a recording's speedLimit.
     status = stlkit(["check", str(tmp_path / "episode.csv"), "--ego", "1", "--trace", "--format", "json",
                      *sum((["--rule", r] for r in RULES), [])])
     report = json.loads(capsys.readouterr().out)
@@ -69,10 +69,13 @@ def test_per_step_robustness_equals_stlkit_check_on_the_exported_csv(tmp_path, c
 
 def test_a_finer_policy_step_and_a_stop_with_continuous_actions_agree_too(tmp_path):
     env = monitor(policy_frequency=2, action={"type": "ContinuousAction"}, vehicles_count=8)
-    infos = drive(env, [np.array([-1.0, 0.0])] * 12 + [np.array([0.0, -0.3])] * 3)  # brake hard, then steer
+    stop = [np.array([-1.0, 0.0])] * 12 + [np.array([-0.2, 0.0])] * 2 + [np.array([0.0, 0.0])] * 3  # -4, -1 m/s², 0
+    infos = drive(env, stop)
     assert env.dt == 0.5 and env.rules.capacity == 3 / 0.5 + 2  # R_G1: t_c = 3 s of O, one more for P
-    assert min(i["ego"] if "ego" in i else env.unwrapped.vehicle.speed for i in infos[-1:]) < 5.0
+    speeds = [i["speed"] for i in infos]
+    assert speeds[0] > 20.0 and min(np.abs(speeds)) < 1.0  # it came to a stop
     agree_with_check(env, infos, tmp_path)
+    assert env.export(tmp_path / "again.csv").read_text() == (tmp_path / "episode.csv").read_text()
 
 
 def test_info_carries_robustness_rulebook_scores_reward_cost_and_collision():
@@ -124,3 +127,11 @@ def test_a_collision_is_reported_with_the_vehicle_it_was_with():
     assert info["collision"] and info["crashed"]
     assert info["collision_with"] and all(c["where"] in ("front", "rear", "side") for c in info["collision_with"])
     assert all(i["collision_with"] == [] for i in infos[:-1])
+
+
+def test_check_env_passes_for_the_monitored_highway():
+    from gymnasium.utils.env_checker import check_env
+
+    from stlkit.envs import RuleMonitor
+
+    check_env(RuleMonitor(highway(), reward="add", no_overtaking=(300.0, 600.0)), skip_render_check=True)
