@@ -15,7 +15,7 @@ $(BIN)/stlkit: pyproject.toml
 	$(BIN)/pip install --quiet --upgrade pip
 	# The CPU build of torch first: a plain `torch` requirement would pull a multi-GB CUDA build.
 	$(BIN)/pip install --quiet torch==2.13.0 $(TORCH_INDEX)
-	$(BIN)/pip install --quiet -e '.[planner,learning,dev,bench]'
+	$(BIN)/pip install --quiet -e '.[planner,learning,commonroad,highway,dask,dev,bench]'
 	touch $@
 
 install: $(BIN)/stlkit
