@@ -111,11 +111,22 @@ class Evaluator:
     params: Mapping[str, float]
     _fn: Fn = field(repr=False)
 
-    def __call__(self, trace: Trace | Mapping[str, np.ndarray]) -> np.ndarray:
+    def __call__(self, trace: Trace | Mapping[str, np.ndarray], history: Context | None = None) -> np.ndarray:
+        """Robustness at every sample of the trace.
+
+        `history` (from `self.history(trace)`) holds samples just before `trace` that every trace
+        of its batch shares: the past operators read them as if they were joined in front, and
+        what depends on them alone is computed once per history, however often it is passed. This
+        is exact where no past operator's operand looks into the future (`horizon.shares_history`).
+        """
         if not isinstance(trace, Trace):
             trace = Trace(trace)
-        out = np.asarray(self._fn(Context(trace, self.params)), dtype=float)
+        out = np.asarray(self._fn(Context(trace, self.params, history=history)), dtype=float)
         return np.broadcast_to(out, _batch_shape(trace) + (trace.length,)).copy()
+
+    def history(self, trace: Trace | Mapping[str, np.ndarray]) -> Context:
+        """The state of a shared history for `__call__`: its values are kept as they are computed."""
+        return Context(trace if isinstance(trace, Trace) else Trace(trace), self.params)
 
 
 def _batch_shape(trace: Trace) -> tuple[int, ...]:
@@ -236,7 +247,12 @@ def _compile_node(f: s.Formula, env: Env) -> Fn:
                              env.cut_off())
         case s.Previous(child):
             c = _compile(child, env)
-            return lambda ctx: _previous(c(ctx))
+
+            def previous(ctx):
+                x, h = _joined(c, ctx)
+                return _previous(x)[..., h:]
+
+            return previous
         case s.Next(child):
             c = _compile(child, env)
             last = env.cut_off()
@@ -381,6 +397,22 @@ def _cut(T: int, hi: int | None) -> np.ndarray:
     return np.ones(T, dtype=bool) if hi is None else t + hi > T - 1
 
 
+def _joined(child: Fn, ctx: Context) -> tuple[np.ndarray, int]:
+    """The child's values over the shared history joined in front of its values over the trace,
+    (..., h + T), and h; the history part is computed once per history (kept in its cache)."""
+    now = child(ctx)
+    if ctx.history is None:
+        return now, 0
+    key = ("history", id(child))
+    past = ctx.history.cache.get(key)
+    if past is None:
+        past = ctx.history.cache[key] = np.asarray(child(ctx.history), dtype=float)
+    shape = np.broadcast_shapes(past.shape[:-1], now.shape[:-1])
+    joined = np.concatenate([np.broadcast_to(past, shape + past.shape[-1:]),
+                             np.broadcast_to(now, shape + now.shape[-1:])], axis=-1)
+    return joined, past.shape[-1]
+
+
 def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None, cut_off: float | None = None) -> Fn:
     is_min = isinstance(f, (s.Always, s.Historically))
     past = isinstance(f, (s.Historically, s.Once))
@@ -393,13 +425,13 @@ def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None, cut_off: float |
         return w.past(reduce, x, lo, hi) if past else reduce(x, lo, hi)
 
     def observed(ctx):
-        x = child(ctx)
+        x, h = _joined(child, ctx) if past else (child(ctx), 0)
         nan = np.isnan(x)
         if not nan.any():
-            return run(x)
+            return run(x)[..., h:]
         out = run(np.where(nan, identity, x))
         out[_observed_mask(~nan, lo, hi, past)] = np.nan
-        return out
+        return out[..., h:]
 
     if pad is None:
         return observed
@@ -418,8 +450,19 @@ def _until(f: s.Formula, left: Fn, right: Fn, lo: int, hi: int | None, cut_off: 
     # A cut-off until may still be met after the end, if its left side held to the end.
     hopeful = not past and cut_off == np.inf
 
+    def operands(ctx) -> tuple[np.ndarray, np.ndarray, int]:
+        if not past or ctx.history is None:
+            return *np.broadcast_arrays(left(ctx), right(ctx)), 0
+        (phi, h), (psi, _) = _joined(left, ctx), _joined(right, ctx)
+        return *np.broadcast_arrays(phi, psi), h
+
     def evaluate(ctx):
-        phi, psi = np.broadcast_arrays(left(ctx), right(ctx))
+        phi, psi, h = operands(ctx)
+        if h:
+            return _evaluate(phi, psi)[..., h:]
+        return _evaluate(phi, psi)
+
+    def _evaluate(phi, psi):
         missing = np.isnan(psi)
         phi = np.where(np.isnan(phi), np.inf, phi)
         out = op(phi, np.where(missing, -np.inf, psi), lo, hi)

@@ -15,7 +15,7 @@ from stlkit.lang import syntax as s
 from stlkit.lang.compile import Env, samples
 from stlkit.lang.semantics import Names
 
-__all__ = ["past_reach", "future_reach"]
+__all__ = ["past_reach", "future_reach", "shares_history"]
 
 
 def past_reach(f: s.Formula, dt: float, names: Names) -> float:
@@ -78,3 +78,22 @@ def future_reach(f: s.Formula, dt: float, names: Names) -> float:
         return 0.0
 
     return reach(f)
+
+
+def shares_history(f: s.Formula, dt: float, names: Names) -> bool:
+    """Whether the executed history can be evaluated once for a batch of continuations
+    (`Evaluator.__call__(trace, history)`): true where no past operator's operand looks into the
+    future, so that its values over the history do not depend on what follows it."""
+    def operands(node) -> list:
+        if isinstance(node, s.Call) and node.name in names.defs:
+            return [names.defs[node.name].body]
+        return [getattr(node, k) for k in ("child", "left", "right", "body") if isinstance(getattr(node, k, None),
+                                                                                         s.Formula)]
+
+    def ok(node) -> bool:
+        if isinstance(node, (s.Historically, s.Once, s.Since, s.Previous)):
+            if any(future_reach(o, dt, names) > 0 for o in operands(node)):
+                return False
+        return all(ok(o) for o in operands(node))
+
+    return ok(f)

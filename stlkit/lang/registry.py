@@ -235,6 +235,9 @@ class Context:
     trace: Trace
     params: Mapping[str, float]
     cache: dict = field(default_factory=dict, repr=False)
+    #: The samples just before the trace, shared by every trace of a batch (the executed history
+    #: of a planner's candidates): past operators read it; see `stlkit.lang.compile.Evaluator`.
+    history: Context | None = field(default=None, repr=False)
 
     @property
     def world(self) -> Any:

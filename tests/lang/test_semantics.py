@@ -185,3 +185,37 @@ def test_nth_largest_counts_ties_like_a_sort(n, vehicles, samples, data):
     values = values.reshape(2, vehicles, samples)
     expected = [[sorted(values[b, :, t], reverse=True)[n - 1] for t in range(samples)] for b in range(2)]
     np.testing.assert_array_equal(nth_largest(values.copy(), n), np.array(expected))
+
+
+# --------------------------------------------------------------------- a shared history
+
+
+def _split(trace: Trace, k: int) -> tuple[Trace, Trace]:
+    """The first k samples and the rest of a trace."""
+    part = lambda sl: Trace({n: v[..., sl] for n, v in trace.signals.items()},  # noqa: E731
+                            {n: v[..., sl] for n, v in trace.others.items()},
+                            None if trace.present is None else trace.present[..., sl])
+    return part(slice(None, k)), part(slice(k, None))
+
+
+@given(formulas(SIGNALS, DT, max_leaves=5, max_samples=5, predicates=PREDICATES, quantifiers=True),
+       vehicle_traces(["x", "v", "a", "b"], ["x", "v"], max_vehicles=3, min_length=2, max_length=12, nan=True),
+       st.data())
+def test_a_shared_history_gives_the_values_of_the_joined_trace(phi, vt, data):
+    """Where no past operator's operand looks ahead, evaluating the continuation with the history
+    passed separately equals evaluating history and continuation joined, sample for sample; the
+    history's state serves any number of continuations."""
+    from stlkit.lang.horizon import shares_history
+    from stlkit.lang.semantics import Names
+
+    reg = vehicle_registry()
+    if not shares_history(phi, DT, Names(reg)):
+        return
+    ego, others, present = vt
+    whole = Trace(ego, others, present)
+    k = data.draw(st.integers(1, whole.length - 1))
+    history, rest = _split(whole, k)
+    ev = compile_formula(phi, DT, registry=reg)
+    state = ev.history(history)
+    for _ in range(2):  # the second call reuses what the first computed over the history
+        np.testing.assert_array_equal(ev(rest, history=state), ev(whole)[..., k:])
