@@ -11,13 +11,17 @@ Two timings per row: the planner as it runs (the rule cost evaluated best first,
 candidates that can still win), and the rule cost evaluated eagerly on every valid candidate, the
 worst case of the first.
 
-    OMP_NUM_THREADS=1 python bench/bench_cycle.py [--cycles N]
+A third timing, "joined", is the planner as it ran before the rules kept one state of the executed
+history per cycle: every chunk of candidates evaluated the rules over the history joined to it.
+
+    OMP_NUM_THREADS=1 python bench/bench_cycle.py [--cycles N] [--horizon 3] [--vehicles 10 30 60]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 import numpy as np
 from bench_planner import ROAD, scenes
@@ -66,22 +70,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=100, help="cycles per configuration")
     parser.add_argument("--no-sign", action="store_true", help="no no-overtaking zone: R_I6 holds everywhere")
+    parser.add_argument("--horizon", type=float, default=2.0, help="[s] planning horizon")
+    parser.add_argument("--vehicles", type=int, nargs="+", default=[10, 30], help="vehicles around the ego")
     args = parser.parse_args()
+    print(f"# horizon {args.horizon:g} s")
     print(f"{'level':>5} {'B':>6} {'M':>3} {'ms/cycle':>9} {'p90 ms':>7} {'cand/s':>10}  {'valid':>6} {'costed':>6}"
-          f"  {'eager ms':>8} {'cand/s':>10}")
+          f"  {'eager ms':>8} {'cand/s':>10}  {'joined ms':>9}")
     for level in (1, 2, 3):
-        config = PlannerConfig(level=level)
+        config = PlannerConfig(level=level, horizon=args.horizon)
         lazy = baseline(config)
         eager = Planner(config, lazy.desired_speed, rules=lazy.rules, chunk=1 << 30)
-        for vehicles in (10, 30):
+        joined = Planner(config, lazy.desired_speed, rules=replace(lazy.rules, shares={n: False for n in
+                                                                                        lazy.rules.names}))
+        for vehicles in args.vehicles:
             cases = [situation(e, o, config, not args.no_sign)
                      for e, o in scenes(args.cycles, vehicles, seed=level * 100 + vehicles)]
             seconds, B, valid, costed = run(lazy, cases)
             eager_seconds = run(eager, cases[: max(args.cycles // 4, 5)])[0]
-            ms, ems = 1e3 * np.median(seconds), 1e3 * np.median(eager_seconds)
+            joined_seconds = run(joined, cases[: max(args.cycles // 4, 5)])[0]
+            ms, ems, jms = (1e3 * np.median(x) for x in (seconds, eager_seconds, joined_seconds))
             print(f"{level:>5} {B:>6} {vehicles:>3} {ms:>9.2f} {1e3 * np.percentile(seconds, 90):>7.2f} "
                   f"{B / np.median(seconds):>10.0f}  {valid / len(cases):>6.0f} {costed / len(cases):>6.0f}"
-                  f"  {ems:>8.2f} {B / np.median(eager_seconds):>10.0f}")
+                  f"  {ems:>8.2f} {B / np.median(eager_seconds):>10.0f}  {jms:>9.2f}")
     print("times in ms (median per cycle); valid = feasible and collision-free candidates; costed = those whose "
           "rule cost was evaluated; eager = the rule cost of every valid candidate")
 

@@ -170,11 +170,12 @@ class Planner:
                              np.zeros(V), np.zeros((V, K)) if K else None)
         cost, scores = out.cost, out.scores
         done = np.zeros(V, dtype=bool)
-        vehicles = rules.nearby(pool, situation.others)  # one choice of vehicles for every chunk
+        # One choice of vehicles, and one state of the executed history, for every chunk.
+        state = rules.history_state(pool, situation.history, situation.others, situation.road)
         start, size = 0, self.chunk
         while start < V:  # a handful of chunks: 32, 64, 128, ... candidates
             chunk = order[start:start + size]
-            ev = rules.evaluate(pool.take(chunk), situation.history, situation.others, situation.road, vehicles)
+            ev = rules.evaluate(pool.take(chunk), situation.history, situation.others, situation.road, state=state)
             for n in rules.names:
                 out.robustness[n][chunk] = ev.robustness[n]
                 out.violation[n][chunk] = ev.violation[n]

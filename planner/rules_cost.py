@@ -66,10 +66,22 @@ def ego_signals(x, y, vx, vy, heading, length: float, width: float, rotated: boo
     return {"x": x, "y": y, "vx": vx, "vy": vy, "heading": heading, "hx": hx, "hy": hy}
 
 
-def take(d: Dense, rows: np.ndarray | slice = slice(None), start: int = 0) -> Dense:
-    """Some vehicles (rows) of a dense window, from column `start` on."""
+def take(d: Dense, rows: np.ndarray | slice = slice(None), start: int = 0, stop: int | None = None) -> Dense:
+    """Some vehicles (rows) of a dense window, columns `start` .. `stop` - 1."""
     return replace(d, ids=d.ids[rows], t0=d.t0 + int(start), length=d.length[rows], width=d.width[rows],
-                   **{n: getattr(d, n)[rows, start:] for n in ("x", "y", "vx", "vy", "ax", "ay", "heading", "present")})
+                   **{n: getattr(d, n)[rows, start:stop]
+                      for n in ("x", "y", "vx", "vy", "ax", "ay", "heading", "present")})
+
+
+@dataclass(frozen=True, eq=False)
+class HistoryState:
+    """What the rules need of the executed history in one planning cycle, shared by every candidate
+    and every chunk of candidates: per rule, the evaluator's state of the samples before the first
+    horizon sample (None for a rule that looks no further back than the present), and the vehicles."""
+
+    states: Mapping[str, object]  # rule → the evaluator's history context, or None
+    vehicles: np.ndarray  # (N',) rows of `others` the rules see
+    h: int  # executed samples of the history kept (the trace's history is h + 1 with the present)
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,6 +123,8 @@ class RuleCost:
     rotated: bool = True  # every box is the one around the vehicle's rectangle turned by its heading
     radius: float | None = 150.0  # [m]
     aggregate: str = "worst"  # how a rule's violation sums up the horizon: "worst" sample or "mean"
+    #: rule → whether its history can be evaluated once per cycle (`horizon.shares_history`)
+    shares: Mapping[str, bool] = field(default_factory=dict)
 
     @staticmethod
     def compile(dt: float, rules: RuleSet | None = None, names: Sequence[str] | None = None,
@@ -143,7 +157,10 @@ class RuleCost:
         if rulebook is not None and not set(rulebook.rules) <= set(names):
             raise ValueError(f"rule book {rulebook.name} ranks {sorted(set(rulebook.rules) - set(names))}, "
                              "which are not costed")
-        return RuleCost(float(dt), names, evaluators, w, reach, rulebook, length, width, rotated, radius, aggregate)
+        known = rules.names(REGISTRY, params)
+        shares = {n: horizon.shares_history(rule_body(rules, n), dt, known) for n in names}
+        return RuleCost(float(dt), names, evaluators, w, reach, rulebook, length, width, rotated, radius, aggregate,
+                        shares)
 
     def history_needed(self) -> int:
         """Executed samples before the planning instant that the rules need: the first horizon sample
@@ -206,16 +223,52 @@ class RuleCost:
         return self.robustness(Trace(signals, dense_signals(others, self.rotated), others.present, context=road), first)
 
     def evaluate(self, c: Candidates, history: Mapping[str, np.ndarray], others: Dense, road: Road,
-                 vehicles: np.ndarray | None = None) -> RuleEvaluation:
+                 vehicles: np.ndarray | None = None, state: HistoryState | None = None) -> RuleEvaluation:
         """Robustness, violations, cost and rank scores of every candidate, all rules at once.
 
         Each rule sees only as much of the joined trace as its body reaches back from the first
         horizon sample: R_G1 the last 3 s, R_I2 and R_I6 the horizon alone. `vehicles` (rows of
-        `others`) defaults to `nearby(c, others)`.
+        `others`) defaults to `nearby(c, others)`. With `state` (from `history_state`, once per
+        cycle), the rules that share their history evaluate only the candidates' horizon samples
+        and read the history from it: the same values, without recomputing the history per candidate.
         """
-        trace, h = self.joined(c, history, others, road, vehicles)
-        robustness = self.robustness(trace, h + 1)  # rule → (B, H)
+        if state is None or not all(self.shares.values()):
+            trace, h = self.joined(c, history, others, road, vehicles if state is None else state.vehicles)
+            return self.evaluation(self.robustness(trace, h + 1))  # rule → (B, H)
+        K = c.x.shape[1]
+        h0 = len(history["x"]) if history else 0
+        ego = ego_signals(c.x[:, 1:], c.y[:, 1:], c.s_d[:, 1:], c.d_d[:, 1:], c.heading[:, 1:], self.length,
+                          self.width, self.rotated)  # (B, H) each
+        around = take(others, state.vehicles, h0 + 1, h0 + K)  # the horizon samples 1..H
+        trace = Trace(ego, dense_signals(around, self.rotated), around.present, context=road)
+        robustness = {}
+        for name in self.names:
+            rho = self.evaluators[name](trace, history=state.states[name])
+            robustness[name] = np.clip(np.where(np.isnan(rho), 1.0, rho), -1.0, 1.0)
         return self.evaluation(robustness)
+
+    def history_state(self, c: Candidates, history: Mapping[str, np.ndarray], others: Dense, road: Road,
+                      vehicles: np.ndarray | None = None) -> HistoryState:
+        """The rules' state of the executed history and the present (candidates' sample 0, which all
+        share), for `evaluate` in this cycle: each rule keeps the last `reach` samples before the
+        first horizon sample, as `robustness` would read them from the joined trace."""
+        h0 = len(history["x"]) if history else 0
+        h = min(h0, self.history_needed())
+        vehicles = self.nearby(c, others) if vehicles is None else vehicles
+        present = {"x": c.x[0, 0], "y": c.y[0, 0], "vx": c.s_d[0, 0], "vy": c.d_d[0, 0], "heading": c.heading[0, 0]}
+        states = {}
+        for name in self.names:
+            n = min(self.reach[name], h + 1)  # samples before the first horizon sample, the present included
+            if n == 0:
+                states[name] = None
+                continue
+            past = {k: np.append(np.asarray(history[k], float)[h0 - n + 1:h0] if n > 1 else np.zeros(0), present[k])
+                    for k in EGO_SIGNALS}  # (n,) each
+            ego = ego_signals(*(past[k] for k in EGO_SIGNALS), self.length, self.width, self.rotated)
+            around = take(others, vehicles, h0 + 1 - n, h0 + 1)
+            trace = Trace(ego, dense_signals(around, self.rotated), around.present, context=road)
+            states[name] = self.evaluators[name].history(trace)
+        return HistoryState(states, vehicles, h)
 
     def evaluation(self, robustness: Mapping[str, np.ndarray]) -> RuleEvaluation:
         """Violations, cost and rank scores from the robustness (B, H) at the horizon samples."""

@@ -84,6 +84,24 @@ def test_rule_cost_equals_the_monitor_on_the_joined_trajectory(fan):
     assert any(ev.violation[r].max() > 0 for r in cost.names), "the scene should break some rule somewhere"
 
 
+@pytest.mark.parametrize("kept", [HIST, 30, 5, 0])  # samples of history: all, what R_G1 needs, less, none
+def test_one_state_of_the_history_per_cycle_gives_the_joined_trace_s_values(fan, kept):
+    """Evaluating the history once for all chunks of candidates changes no value of any candidate."""
+    c, history, others = fan
+    short = {n: v[HIST - kept:] for n, v in history.items()} if kept else {}
+    around = columns_from(others, HIST - kept)
+    cost = RuleCost.compile(DT, RULES, radius=None)
+    assert all(cost.shares.values())
+    joined = cost.evaluate(c, short, around, ROAD)
+    state = cost.history_state(c, short, around, ROAD)
+    for chunk in (np.arange(0, len(c), 3), np.arange(1, len(c), 3), np.arange(2, len(c), 3)):
+        part = cost.evaluate(c.take(chunk), short, around, ROAD, state=state)
+        for n in cost.names:
+            np.testing.assert_array_equal(part.robustness[n], joined.robustness[n][chunk], err_msg=n)
+            np.testing.assert_array_equal(part.violation[n], joined.violation[n][chunk])
+    assert (joined.violation["R_G1"] > 0).any() or kept == HIST
+
+
 def test_cost_is_the_weighted_sum_and_scores_follow_the_rule_book(fan):
     c, history, others = fan
     cost = RuleCost.compile(DT, RULES, weights={"R_I6": 5.0})
