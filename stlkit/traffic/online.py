@@ -36,9 +36,10 @@ from stlkit.traffic.world import CHANNELS, Road
 __all__ = ["Monitor", "FRAME_FIELDS"]
 
 #: What a frame gives of the ego and of every other vehicle: the road-frame channels ([m], [m/s],
-#: [m/s²], [rad]) and the size [m]. `heading` may be left out (atan2(vy, vx) then), `ax` and `ay` too (0).
-FRAME_FIELDS = (*CHANNELS, "length", "width")
-_DEFAULTS = {"ax": 0.0, "ay": 0.0}
+#: [m/s²], [rad]) and the size [m]. `heading` may be left out (atan2(vy, vx) then), `ax` and `ay` too (0),
+#: and the recorded box along x and y (`Traffic.box`, highD's), which is the footprint where given.
+FRAME_FIELDS = (*CHANNELS, "length", "width", "box_length", "box_width")
+_DEFAULTS = {"ax": 0.0, "ay": 0.0, "box_length": np.nan, "box_width": np.nan}
 
 
 class Monitor:
@@ -154,12 +155,14 @@ class Monitor:
         present = seen[rows]
         others = self._others[:, rows][:, :, cols]  # (C, N, T)
         ego = self._ego[:, cols][:, None, :]  # (C, 1, T)
-        length, width = FRAME_FIELDS.index("length"), FRAME_FIELDS.index("width")
+        length, width, box = (FRAME_FIELDS.index(f) for f in ("length", "width", "box_length"))
 
         def signals(block: np.ndarray, present: np.ndarray):
             channel = {name: block[i] for i, name in enumerate(CHANNELS)}
             size = lambda i: np.nanmax(np.where(present, block[i], np.nan), axis=1, initial=0.0)  # (N,)
-            return vehicle_signals(channel.__getitem__, size(length), size(width), present, self.rotated)
+            recorded = None if np.isnan(block[box][present]).all() else (lambda: (block[box], block[box + 1]))
+            return vehicle_signals(channel.__getitem__, size(length), size(width), present, self.rotated,
+                                   box=recorded)
 
         ego_signals = first_row(signals(ego, np.ones((1, T), dtype=bool)))
         return Trace(ego_signals, signals(others, present), present, context=self.road)
@@ -196,17 +199,26 @@ def _vehicles(others: Mapping[str, np.ndarray] | None) -> tuple[np.ndarray, np.n
 
 def frames(scenario, ego_id: int):
     """The frames of a recorded ego as `Monitor.step` takes them: (ego, others) per sample of its
-    track, with every other vehicle present at that sample. For replaying a recording online."""
+    track, with every other vehicle present at that sample, and the recorded boxes where the
+    recording has them. For replaying a recording online."""
     tr = scenario.traffic
     k = tr.index_of(int(ego_id))
     t0, t1 = int(tr.start[k]), int(tr.end[k])
     others = np.flatnonzero((tr.start < t1) & (tr.end > t0) & (np.arange(tr.num_vehicles) != k))
     d = tr.window(t0, t1, others)
     e = tr.window(t0, t1, np.array([k]))
+    box = box_ego = None
+    if tr.box is not None:  # the recorded boxes, (N, T) along x and along y
+        cut, cut_ego = tr.cut(t0, t1, others), tr.cut(t0, t1, np.array([k]))
+        box = (cut.dense(tr.box[:, 0]), cut.dense(tr.box[:, 1]))
+        box_ego = (cut_ego.dense(tr.box[:, 0]), cut_ego.dense(tr.box[:, 1]))
     for t in range(t1 - t0):  # the caller's loop over time: one frame at a time is the point
         on = d.present[:, t]
         ego = {name: float(getattr(e, name)[0, t]) for name in CHANNELS}
         ego.update(length=float(e.length[0]), width=float(e.width[0]))
         frame = {name: getattr(d, name)[on, t] for name in CHANNELS}
         frame.update(id=d.ids[on], length=d.length[on], width=d.width[on])
+        if box is not None:
+            ego.update(box_length=float(box_ego[0][0, t]), box_width=float(box_ego[1][0, t]))
+            frame.update(box_length=box[0][on, t], box_width=box[1][on, t])
         yield ego, frame

@@ -55,6 +55,24 @@ def test_a_long_ego_among_many_passing_vehicles_never_mixes_two_in_a_slot():
     assert m._others.shape[2] == m._window["R_G1"] == 77  # O[0, 3 s] at 25 Hz, one more for P, the newest frame
 
 
+def test_a_highd_recording_online_uses_its_recorded_boxes(tmp_path):
+    """Read back from highD, the rows carry the drone's boxes: the monitor takes them as footprints."""
+    from stlkit.traffic.highd import read_recording, write_recording
+
+    write_recording(generate_recording(GeneratorConfig(duration=12.0, seed=4, cut_ins=0.9, density=24.0), 1),
+                    tmp_path / "01_tracks.csv")
+    sc = read_recording(tmp_path / "01_tracks.csv")[1]
+    assert sc.traffic.box is not None
+    for ego in sc.traffic.ids[:: max(1, sc.traffic.num_vehicles // 4)]:
+        m = Monitor(dt=sc.traffic.dt, road=sc.road, rotated=False)
+        values = {name: [] for name in m.names}
+        for e, others in frames(sc, int(ego)):
+            for name, v in m.step(e, others).items():
+                values[name].append(v)
+        for v in check(sc, load_rules(), ego=[int(ego)]):
+            np.testing.assert_array_equal(values[v.rule], v.trace)
+
+
 RULES = """
 rule SOON "a bounded future window" (test):
     G(F[0, 0.2 s](speed > 25 m/s) | lane >= 1)
