@@ -4,7 +4,8 @@ HELP = "check every vehicle of a recording (or a folder of them) against the tra
 
 
 def add_arguments(p) -> None:
-    p.add_argument("path", metavar="PATH", help="NN_tracks.csv (highD), a plain trajectory .csv, or a folder")
+    p.add_argument("path", metavar="PATH", help="NN_tracks.csv (highD), a plain trajectory .csv, a CommonRoad "
+                   "scenario .xml (stlkit[commonroad]), or a folder of them")
     p.add_argument("--rules", action="append", metavar="FILE_OR_DIR",
                    help="a rule file or a folder of them (repeatable; all are merged); the built-in interstate "
                         "rules by default")
@@ -16,7 +17,8 @@ def add_arguments(p) -> None:
                    help="load Python predicates and signals from this file or module (repeatable); installed "
                         "packages add theirs through the entry-point group stlkit.traffic.predicates")
     p.add_argument("--ego", action="append", type=int, metavar="ID", help="check only this vehicle (repeatable)")
-    p.add_argument("--direction", type=int, choices=(1, 2), help="only this highD driving direction")
+    p.add_argument("--direction", type=_direction, metavar="K", help="only this driving direction (highD: 1 or "
+                   "2) or carriageway (CommonRoad: 1, 2, ... in the order of docs/commonroad.md)")
     p.add_argument("--no-overtaking", action="append", metavar="X0[:X1]", default=[],
                    help="a no-overtaking sign at road-frame x = X0 [m], ended by a sign at X1 (repeatable)")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", default=[], help="override a rule param")
@@ -39,6 +41,14 @@ def add_arguments(p) -> None:
                    "cluster whose scheduler is at ADDRESS, e.g. tcp://10.0.0.5:8786; its workers need stlkit and "
                    "the files at the same paths (stlkit[dask])")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _direction(text: str) -> int:
+    import argparse
+
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a direction number 1, 2, ..., got {text!r}")
+    return int(text)
 
 
 def parse_params(items) -> dict:
