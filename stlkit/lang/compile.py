@@ -23,11 +23,11 @@ from stlkit.errors import StlError, StlTypeError, TraceError
 from stlkit.lang import syntax as s
 from stlkit.lang import windows as w
 from stlkit.lang.functions import FUNCTIONS
-from stlkit.lang.registry import NUMBER, Context, Registry, Trace, shapes
+from stlkit.lang.registry import NUMBER, Context, Registry, Trace, place, shapes
 from stlkit.lang.semantics import EGO, Names, bound_value, check_formula
 
 __all__ = ["OBSERVED", "SATISFIED", "VIOLATED", "END", "Env", "samples", "Evaluator", "compile_formula",
-           "compile_open", "robustness"]
+           "compile_open", "robustness", "outer_variable", "nth_largest"]
 
 Fn = Callable[[Context], np.ndarray]
 
@@ -49,13 +49,22 @@ class Env:
     memo: dict = field(default_factory=dict, compare=False)  # shared by every node of one compilation
     end: str = OBSERVED  # how future windows cut off by the end of the trace are judged (see END)
     polarity: int = 1  # +1 under an even number of negations, -1 under an odd one, 0 under <->
+    #: The variables bound outside a temporal operator that this node lies under: their vehicles'
+    #: values at samples where they are absent can reach the result through the operator.
+    windowed: frozenset = frozenset()
 
-    def inner(self, vars: Mapping[str, int | None], depth: int) -> Env:
-        return Env(self.names, self.dt, vars, depth, self.memo, self.end, self.polarity)
+    def inner(self, vars: Mapping[str, int | None], depth: int, windowed: frozenset | None = None) -> Env:
+        return Env(self.names, self.dt, vars, depth, self.memo, self.end, self.polarity,
+                   self.windowed if windowed is None else windowed)
 
     def flipped(self, polarity: int | None = None) -> Env:
         p = -self.polarity if polarity is None else polarity
-        return Env(self.names, self.dt, self.vars, self.depth, self.memo, self.end, p)
+        return Env(self.names, self.dt, self.vars, self.depth, self.memo, self.end, p, self.windowed)
+
+    def timed(self) -> Env:
+        """The environment of a temporal operator's operands."""
+        return Env(self.names, self.dt, self.vars, self.depth, self.memo, self.end, self.polarity,
+                   frozenset(self.vars))
 
     def cut_off(self) -> float | None:
         """The value a future obligation cut off by the end of the trace takes here; None: judge
@@ -206,7 +215,8 @@ def _compile(f: s.Formula, env: Env) -> Fn:
     if isinstance(f, (s.Const, s.Compare)):
         return _compile_node(f, env)
     free = _free(f, env.memo.setdefault("free", {}))
-    key = (f, tuple(sorted((v, env.vars.get(v, "param")) for v in free)), env.depth, env.polarity)
+    key = (f, tuple(sorted((v, env.vars.get(v, "param")) for v in free)), env.depth, env.polarity,
+           free & env.windowed)
     entry = env.memo.get(key)
     if entry is None:
         entry = env.memo[key] = _Shared(_compile_node(f, env))
@@ -243,10 +253,10 @@ def _compile_node(f: s.Formula, env: Env) -> Fn:
         case s.And(l, r) | s.Or(l, r):
             return _binary(f, _compile(l, env), _compile(r, env))
         case s.Always() | s.Eventually() | s.Historically() | s.Once():
-            return _windowed(f, _compile(f.child, env), samples(f, f.lo, env), samples(f, f.hi, env),
+            return _windowed(f, _compile(f.child, env.timed()), samples(f, f.lo, env), samples(f, f.hi, env),
                              env.cut_off())
         case s.Previous(child):
-            c = _compile(child, env)
+            c = _compile(child, env.timed())
 
             def previous(ctx):
                 x, h = _joined(c, ctx)
@@ -254,12 +264,12 @@ def _compile_node(f: s.Formula, env: Env) -> Fn:
 
             return previous
         case s.Next(child):
-            c = _compile(child, env)
+            c = _compile(child, env.timed())
             last = env.cut_off()
             last = np.inf if last is None else last
             return lambda ctx: w.shift(c(ctx), 1, last)
         case s.Until() | s.Since():
-            return _until(f, _compile(f.left, env), _compile(f.right, env), samples(f, f.lo, env),
+            return _until(f, _compile(f.left, env.timed()), _compile(f.right, env.timed()), samples(f, f.lo, env),
                           samples(f, f.hi, env), env.cut_off())
         case s.Forall() | s.Exists():
             return _quantifier(f, env)
@@ -477,14 +487,67 @@ def _until(f: s.Formula, left: Fn, right: Fn, lo: int, hi: int | None, cut_off: 
     return evaluate
 
 
+def outer_variable(f: s.Forall | s.Exists, names: Names) -> str | None:
+    """The one variable besides its own that a quantifier depends on, where its value can be
+    computed once for every vehicle and sample of a recording and shared by all egos: the body has
+    no temporal operator, no quantifier of its own, and mentions neither the ego nor a param of a
+    def bound to it (a bare signal name is the ego's). None for every other quantifier."""
+    used: set[str] = set()
+
+    def walk(node, rename: Mapping[str, str]) -> bool:  # False: not shareable
+        match node:
+            case s.Const():
+                return True
+            case s.Compare(left, _, right):
+                for v in _vehicles(left) | _vehicles(right) | _bare(left, names) | _bare(right, names):
+                    used.add(rename.get(v, v))
+                return True
+            case s.Call(name, args):
+                if name in names.defs:
+                    d = names.defs[name]
+                    return walk(d.body, {p: rename.get(a.name, a.name) for p, a in zip(d.params, args)})
+                used.update(rename.get(a.name, a.name) for a in args if isinstance(a, s.Var))
+                return True
+            case s.Not(child):
+                return walk(child, rename)
+            case s.And() | s.Or() | s.Implies() | s.Iff():
+                return walk(node.left, rename) and walk(node.right, rename)
+        return False  # temporal operators and nested quantifiers
+
+    if not walk(f.body, {}):
+        return None
+    rest = used - {f.var}
+    return next(iter(rest)) if len(rest) == 1 and EGO not in rest else None
+
+
+def _bare(e: s.Expr, names: Names) -> frozenset[str]:
+    """{ego} where an expression reads a bare signal name (the ego's; a param's name is a number)."""
+    match e:
+        case s.Signal(name, None):
+            return frozenset() if name in names.params else frozenset((EGO,))
+        case s.Neg(child):
+            return _bare(child, names)
+        case s.BinOp(_, left, right):
+            return _bare(left, names) | _bare(right, names)
+        case s.Func(_, args):
+            return frozenset().union(*(_bare(a, names) for a in args))
+    return frozenset()
+
+
 def _quantifier(f: s.Forall | s.Exists, env: Env) -> Fn:
     axis = env.depth + 1
     inner = env.inner({**env.vars, f.var: axis}, axis)
     body = _compile(f.body, inner)
     n = f.at_least if isinstance(f, s.Exists) else 1
     identity = np.inf if isinstance(f, s.Forall) else -np.inf
+    # A value a world computed for all egos at once: the outer vehicle's axis, or None. Only where
+    # that vehicle is not seen through a temporal operator, so its absent samples never matter.
+    outer = outer_variable(f, env.names)
+    outer_axis = env.vars.get(outer) if outer is not None and outer not in env.windowed else None
 
     def evaluate(ctx):
+        if outer_axis is not None and f in ctx.trace.shared:
+            return place(ctx.trace.shared[f], outer_axis, env.depth)  # (*batch, 1.., N, ..1, T)
         present = ctx.trace.presence(axis, axis)  # (*batch, 1.., N, T)
         values = np.where(present, body(ctx), identity)
         # fmin / fmax skip the NaN of absent vehicles (and of vehicles the body finds unobserved).
@@ -523,7 +586,8 @@ def _call(f: s.Call, env: Env) -> Fn:
     if f.name in names.defs:
         d = names.defs[f.name]
         bindings = {p: env.vars[a.name] for p, a in zip(d.params, f.args)}
-        body = _compile(d.body, env.inner({EGO: None, **bindings}, env.depth))
+        windowed = frozenset(p for p, a in zip(d.params, f.args) if a.name in env.windowed)
+        body = _compile(d.body, env.inner({EGO: None, **bindings}, env.depth, windowed))
         return body
     spec = names.registry.predicates[f.name]
     args: list = []

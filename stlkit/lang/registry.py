@@ -155,14 +155,18 @@ def shapes(signals: Mapping[str, np.ndarray]) -> set[tuple[int, ...]]:
 class Trace:
     """Signals of the ego (*batch, T) and, optionally, of the other vehicles (*batch, N, T).
 
-    `context` carries whatever else the predicates of a world need (a road, for example).
+    `context` carries whatever else the predicates of a world need (a road, for example). `shared`
+    holds the values (N, T), for these vehicles and samples, of quantifiers that a world computed
+    once for many traces (`stlkit.lang.compile.outer_variable`), keyed by the quantifier's node.
     """
 
     def __init__(self, signals: Mapping[str, np.ndarray], others: Mapping[str, np.ndarray] | None = None,
-                 present: np.ndarray | None = None, context: Any = None) -> None:
+                 present: np.ndarray | None = None, context: Any = None,
+                 shared: Mapping[Any, np.ndarray] | None = None) -> None:
         self.signals = _arrays(signals)
         self.others = _arrays(others)
         self.context = context
+        self.shared = shared or {}
         if present is None and self.others:
             first = next(iter(self.others.values()))
             present = ~np.isnan(first)

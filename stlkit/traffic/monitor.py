@@ -30,13 +30,17 @@ from stlkit.lang.program import RuleSet, judged_body
 from stlkit.lang.semantics import suggest
 from stlkit.traffic.recordings import frame0
 from stlkit.traffic.rulefiles import load_rules
-from stlkit.traffic.traces import EgoTrace, ego_trace
+from stlkit.traffic.shared import SharedQuantifiers
+from stlkit.traffic.traces import EgoTrace, ego_trace, rotated_boxes
 from stlkit.traffic.world import Scenario
 
 __all__ = ["SATISFIED_", "VIOLATED_", "INCONCLUSIVE", "FINITE", "Verdict", "number", "CompiledRule", "atoms",
            "is_scaled", "compile_rules", "check", "default_rule_names"]
 
 SATISFIED_, VIOLATED_, INCONCLUSIVE = "satisfied", "violated", "inconclusive"
+#: From this many egos of a scenario on, the quantifiers that do not depend on the ego are
+#: computed once for all of them (`stlkit.traffic.shared`); for fewer, ego by ego is cheaper.
+SHARE_FROM = 8
 FINITE = ("weak", "strong")
 
 
@@ -228,8 +232,12 @@ def check(scenario: Scenario, rules: RuleSet | None = None, ego: Iterable[int] |
         indices = np.array([tr.index_of(int(e)) for e in wanted], dtype=int)
     first_frame = frame0(scenario)
     verdicts = []
+    shared = None
+    if len(indices) >= SHARE_FROM:  # quantifiers without the ego: once for all egos
+        values = {**rules.registry.default_params(), **rules.param_values(params)}
+        shared = SharedQuantifiers(scenario, rules, [r.body for r in compiled], tr.dt, values, rotated_boxes(scenario))
     for k in indices:  # a loop over egos; each ego's rules are evaluated over all its frames at once
-        et = ego_trace(scenario, int(k))
+        et = ego_trace(scenario, int(k), shared)
         frames = first_frame + et.t0 + np.arange(et.trace.length)
         for rule in compiled:
             verdicts.append(_verdict(rule, et, frames, tr.dt, explain))

@@ -28,14 +28,16 @@ def vehicle_signals(channel: Callable[[str], np.ndarray], length: np.ndarray, wi
                     box: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None) -> LazySignals:
     """The signals of vehicles over a window, (N, T) each, computed when a rule first reads them.
 
-    `channel(name)` gives a kinematic channel (N, T); length and width are (N,); `columns` are the
-    input's own columns, as makers of (N, T) arrays; `box()`, where the input records boxes, gives
-    their sizes along x and y (N, T) [m]. Every signal is NaN where a vehicle is absent.
+    `channel(name)` gives a kinematic channel (N, T); length and width are (N,), or (N, T) where a
+    row of the arrays holds different vehicles over time; `columns` are the input's own columns,
+    as makers of (N, T) arrays; `box()`, where the input records boxes, gives their sizes along x
+    and y (N, T) [m]. Every signal is NaN where a vehicle is absent.
     """
     shape = present.shape
+    length, width = (a[:, None] if a.ndim == 1 else a for a in (np.asarray(length), np.asarray(width)))
 
     def size(a: np.ndarray) -> Callable[[], np.ndarray]:
-        return lambda: np.where(present, a[:, None], np.nan)
+        return lambda: np.where(present, a, np.nan)
 
     boxes: list[tuple[np.ndarray, np.ndarray]] = []  # hx and hy come from one computation
 
@@ -44,7 +46,7 @@ def vehicle_signals(channel: Callable[[str], np.ndarray], length: np.ndarray, wi
             if not boxes and box is not None:
                 boxes.append(tuple(0.5 * b for b in box()))
             if not boxes:  # (no reference to the signals themselves: a cycle would keep every ego's arrays)
-                boxes.append(extents(length[:, None], width[:, None], channel("heading") if rotated else None))
+                boxes.append(extents(length, width, channel("heading") if rotated else None))
             return np.where(present, np.broadcast_to(boxes[0][axis], shape), np.nan)
         return make
 
@@ -96,8 +98,10 @@ def signal_names(traffic: Traffic) -> list[str]:
     return [name for name in list(traffic.columns) + list(traffic.vehicle_columns) if name not in SIGNALS]
 
 
-def ego_trace(scenario: Scenario, k: int) -> EgoTrace:
-    """The trace with vehicle index k of the scenario as the ego."""
+def ego_trace(scenario: Scenario, k: int, shared=None) -> EgoTrace:
+    """The trace with vehicle index k of the scenario as the ego; `shared` (a
+    `stlkit.traffic.shared.SharedQuantifiers` of the scenario) gives the quantifiers computed for
+    all egos at once."""
     tr = scenario.traffic
     t0, t1 = int(tr.start[k]), int(tr.end[k])
     overlap = (tr.start < t1) & (tr.end > t0)
@@ -106,5 +110,6 @@ def ego_trace(scenario: Scenario, k: int) -> EgoTrace:
     rotated = rotated_boxes(scenario)
     ego = first_row(window_signals(tr, tr.cut(t0, t1, np.array([k])), rotated))
     around = tr.cut(t0, t1, others)
-    trace = Trace(ego, window_signals(tr, around, rotated), around.present, context=scenario.road)
+    tables = shared.for_ego(k, around) if shared else None
+    trace = Trace(ego, window_signals(tr, around, rotated), around.present, context=scenario.road, shared=tables)
     return EgoTrace(trace, int(tr.ids[k]), t0, tr.ids[others])

@@ -1,0 +1,181 @@
+"""Quantifiers that do not depend on the ego, computed once per recording for all its egos.
+
+R_I2's traffic conditions (`in_congestion(x) := exists>=3 y: in_same_lane(x, y) & ...`) compare
+every pair of vehicles at every frame. Checked ego by ego, each pair is compared again for every
+ego whose window holds it: in dense traffic some 80 times. Such a quantifier (one that
+`stlkit.lang.compile.outer_variable` accepts: no temporal operator, no ego) is computed here once
+per frame, over the vehicles present at that frame, and each ego reads its values.
+
+The ego-by-ego semantics leaves the ego out of every quantifier. So for each vehicle x and frame
+the n + 1 best values over y are kept with the vehicles they come from (n = 1 for `forall` and
+`exists`, n for `exists>=n`): where the ego is among the n best, the next one takes its place,
+which is exactly the n-th best of the others. The values are those of the ego-by-ego evaluation,
+bit for bit (a test compares every frame of every ego).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+from stlkit.lang import syntax as s
+from stlkit.lang.compile import compile_open, outer_variable
+from stlkit.lang.program import RuleSet
+from stlkit.lang.registry import Trace
+from stlkit.lang.semantics import Names
+from stlkit.traffic.traces import vehicle_signals
+from stlkit.traffic.world import Cut, Scenario
+
+__all__ = ["shareable_quantifiers", "SharedQuantifiers"]
+
+#: Elements of one (M, M, T) block of vehicle pairs: about 32 MB of float64.
+BLOCK = 4_000_000
+
+
+def shareable_quantifiers(formulas: Iterable[s.Formula], names: Names) -> list[tuple[s.Formula, str]]:
+    """The quantifier nodes of the formulas (defs followed) whose value can be shared, with the
+    variable they depend on; each node once."""
+    found: dict[s.Formula, str] = {}
+    seen: set[int] = set()
+
+    def walk(node) -> None:
+        if id(node) in seen:
+            return
+        seen.add(id(node))
+        if isinstance(node, (s.Forall, s.Exists)):
+            outer = outer_variable(node, names)
+            if outer is not None:
+                found.setdefault(node, outer)
+        if isinstance(node, s.Call) and node.name in names.defs:
+            walk(names.defs[node.name].body)
+        for k in ("child", "left", "right", "body"):
+            child = getattr(node, k, None)
+            if isinstance(child, s.Formula):
+                walk(child)
+
+    for f in formulas:
+        walk(f)
+    return list(found.items())
+
+
+class SharedQuantifiers:
+    """The shareable quantifiers of some rules over one scenario, ready for each ego's trace."""
+
+    def __init__(self, scenario: Scenario, rules: RuleSet, formulas: Iterable[s.Formula], dt: float,
+                 params: Mapping[str, float], rotated: bool) -> None:
+        registry = rules.registry
+        values = {**registry.default_params(), **params}
+        names = Names(registry, values, dict(rules.defs))
+        self.scenario, self.rotated = scenario, rotated
+        tr = scenario.traffic
+        self._sample = tr.row_sample  # (R,)
+        order = np.lexsort((tr.row_vehicle, self._sample))  # rows by frame, then vehicle
+        frame_start = np.searchsorted(self._sample[order], self._sample[order], side="left")
+        self._slot = np.empty(len(order), dtype=np.int64)
+        self._slot[order] = np.arange(len(order)) - frame_start  # (R,) rank among the frame's vehicles
+        self._order = order
+        self.width = int(self._slot.max()) + 1 if len(order) else 0  # M: most vehicles in one frame
+        self.tables: dict[s.Formula, _Table] = {}
+        for node, outer in shareable_quantifiers(formulas, names):
+            body = compile_open(node.body, dt, (outer, node.var), registry=registry, params=values, defs=rules.defs)
+            self.tables[node] = self._table(node, body)
+
+    def __bool__(self) -> bool:
+        return bool(self.tables)
+
+    # ------------------------------------------------------------------ once per scenario
+
+    def _table(self, node: s.Forall | s.Exists, body) -> _Table:
+        """The n best values over y, and the n + 1-th, of every row x (R,), and the n best's slots."""
+        n = node.at_least if isinstance(node, s.Exists) else 1
+        lowest = isinstance(node, s.Forall)
+        R, M = len(self._slot), self.width
+        table = _Table(n, np.empty((n + 1, R)), np.empty((n, R), dtype=np.int32))
+        T = self.scenario.traffic.num_samples
+        step = max(1, BLOCK // max(M * M, 1))
+        sample_sorted = self._sample[self._order]
+        for a in range(0, T, step):  # blocks of frames: the pairs of one block fit in memory
+            b = min(a + step, T)
+            lo, hi = np.searchsorted(sample_sorted, [a, b])
+            rows = self._order[lo:hi]  # (r,) rows of frames a..b-1
+            trace, present = self._slot_trace(rows, a, b)
+            v = np.broadcast_to(body(trace), (M, M, b - a)).copy()  # (x slot, y slot, frame)
+            fill = np.inf if lowest else -np.inf
+            v[np.isnan(v) | ~present[None]] = fill  # absent and unobserved y count as the identity
+            best, slots = _best(v, n + 1, lowest)  # (n + 1, M, b - a) each
+            col = self._sample[rows] - a
+            table.values[:, rows] = best[:, self._slot[rows], col]
+            table.slots[:, rows] = slots[:n, self._slot[rows], col]
+        return table
+
+    def _slot_trace(self, rows: np.ndarray, a: int, b: int) -> tuple[Trace, np.ndarray]:
+        """The vehicles of frames a..b-1 in their slots: each column holds that frame's vehicles."""
+        tr = self.scenario.traffic
+        M = self.width
+        slot, col = self._slot[rows], self._sample[rows] - a
+        present = np.zeros((M, b - a), dtype=bool)
+        present[slot, col] = True
+
+        def dense(values: np.ndarray) -> np.ndarray:  # (rows,) -> (M, b - a)
+            out = np.full((M, b - a), np.nan)
+            out[slot, col] = values
+            return out
+
+        k = tr.row_vehicle[rows]
+        columns = {name: (lambda v=v: dense(v[rows])) for name, v in tr.columns.items()}
+        columns.update({name: (lambda v=v: dense(v[k])) for name, v in tr.vehicle_columns.items()})
+        box = None if tr.box is None else (lambda: (dense(tr.box[rows, 0]), dense(tr.box[rows, 1])))
+        signals = vehicle_signals(lambda name: dense(getattr(tr, name)[rows]), dense(tr.length[k]),
+                                  dense(tr.width[k]), present, self.rotated, columns, box)
+        return Trace({}, signals, present, context=self.scenario.road), present
+
+    # ------------------------------------------------------------------ per ego
+
+    def for_ego(self, k: int, around: Cut) -> dict[s.Formula, np.ndarray]:
+        """Each quantifier's values (N, T) for the vehicles of `around`, with vehicle k as the ego."""
+        if not self.tables:
+            return {}
+        tr = self.scenario.traffic
+        rows = around.rows  # (r,) rows of the other vehicles in the window
+        ego_slot = np.full(tr.num_samples, -1, dtype=np.int64)
+        mine = slice(tr.offsets[k], tr.offsets[k + 1])
+        ego_slot[self._sample[mine]] = self._slot[mine]
+        at = ego_slot[self._sample[rows]]  # (r,) the ego's slot at each row's frame
+        out = {}
+        for node, t in self.tables.items():
+            ego_among = (t.slots[:, rows] == at).any(axis=0)  # the ego is one of the n best
+            value = np.where(ego_among, t.values[t.n, rows], t.values[t.n - 1, rows])
+            out[node] = _dense(around, value)
+        return out
+
+
+class _Table:
+    """Per row x: the n + 1 best values over y (R,) each, and the slots of the n best."""
+
+    __slots__ = ("n", "values", "slots")
+
+    def __init__(self, n: int, values: np.ndarray, slots: np.ndarray) -> None:
+        self.n, self.values, self.slots = n, values, slots
+
+
+def _dense(cut: Cut, row_values: np.ndarray) -> np.ndarray:
+    """Values given per row of the cut (in the cut's row order) as (N, T), NaN where absent."""
+    a = np.full(cut.present.shape, np.nan)
+    a[cut.slot, cut.col] = row_values
+    return a
+
+
+def _best(v: np.ndarray, k: int, lowest: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The k best along axis 1 of v (M, M, T), ties in slot order, and their slots: (k, M, T) each."""
+    rest = v.copy()
+    values = np.empty((k,) + v.shape[:1] + v.shape[2:])
+    slots = np.empty_like(values, dtype=np.int32)
+    pick, gone = (np.argmin, np.inf) if lowest else (np.argmax, -np.inf)
+    for i in range(k):  # k <= n + 1 passes over the pairs
+        j = pick(rest, axis=1)[:, None, :]  # (M, 1, T)
+        values[i] = np.take_along_axis(rest, j, axis=1)[:, 0, :]
+        slots[i] = j[:, 0, :]
+        np.put_along_axis(rest, j, gone, axis=1)
+    return values, slots
+
