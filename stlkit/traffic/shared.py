@@ -29,8 +29,9 @@ from stlkit.traffic.world import Cut, Scenario
 
 __all__ = ["shareable_quantifiers", "SharedQuantifiers"]
 
-#: Elements of one (M, M, T) block of vehicle pairs: about 32 MB of float64.
-BLOCK = 4_000_000
+#: Elements of one (M, M, T) block of vehicle pairs: about 8 MB of float64, so that the block's
+#: temporaries stay small next to the tables.
+BLOCK = 1_000_000
 
 
 def shareable_quantifiers(formulas: Iterable[s.Formula], names: Names) -> list[tuple[s.Formula, str]]:
@@ -87,11 +88,11 @@ class SharedQuantifiers:
     # ------------------------------------------------------------------ once per scenario
 
     def _table(self, node: s.Forall | s.Exists, body) -> _Table:
-        """The n best values over y, and the n + 1-th, of every row x (R,), and the n best's slots."""
+        """The n-th and n + 1-th best values over y of every row x, and the slots of the n best."""
         n = node.at_least if isinstance(node, s.Exists) else 1
         lowest = isinstance(node, s.Forall)
         R, M = len(self._slot), self.width
-        table = _Table(n, np.empty((n + 1, R)), np.empty((n, R), dtype=np.int32))
+        table = _Table(n, np.empty((2, R)), np.empty((n, R), dtype=np.int16 if M < 2**15 else np.int32))
         T = self.scenario.traffic.num_samples
         step = max(1, BLOCK // max(M * M, 1))
         sample_sorted = self._sample[self._order]
@@ -105,7 +106,7 @@ class SharedQuantifiers:
             v[np.isnan(v) | ~present[None]] = fill  # absent and unobserved y count as the identity
             best, slots = _best(v, n + 1, lowest)  # (n + 1, M, b - a) each
             col = self._sample[rows] - a
-            table.values[:, rows] = best[:, self._slot[rows], col]
+            table.values[:, rows] = best[n - 1:, self._slot[rows], col]  # the n-th and the n + 1-th
             table.slots[:, rows] = slots[:n, self._slot[rows], col]
         return table
 
@@ -145,13 +146,13 @@ class SharedQuantifiers:
         out = {}
         for node, t in self.tables.items():
             ego_among = (t.slots[:, rows] == at).any(axis=0)  # the ego is one of the n best
-            value = np.where(ego_among, t.values[t.n, rows], t.values[t.n - 1, rows])
+            value = np.where(ego_among, t.values[1, rows], t.values[0, rows])
             out[node] = _dense(around, value)
         return out
 
 
 class _Table:
-    """Per row x: the n + 1 best values over y (R,) each, and the slots of the n best."""
+    """Per row x: the n-th and the n + 1-th best values over y (2, R), and the slots of the n best (n, R)."""
 
     __slots__ = ("n", "values", "slots")
 
