@@ -139,10 +139,8 @@ class SharedQuantifiers:
             return {}
         tr = self.scenario.traffic
         rows = around.rows  # (r,) rows of the other vehicles in the window
-        ego_slot = np.full(tr.num_samples, -1, dtype=np.int64)
-        mine = slice(tr.offsets[k], tr.offsets[k + 1])
-        ego_slot[self._sample[mine]] = self._slot[mine]
-        at = ego_slot[self._sample[rows]]  # (r,) the ego's slot at each row's frame
+        ego_slot = self._slot[tr.offsets[k]:tr.offsets[k + 1]]  # (T,) the ego's slot at each of its frames
+        at = ego_slot[self._sample[rows] - tr.start[k]]  # (r,) the ego's slot at each row's frame
         out = {}
         for node, t in self.tables.items():
             ego_among = (t.slots[:, rows] == at).any(axis=0)  # the ego is one of the n best
