@@ -25,7 +25,10 @@ __all__ = ["LONGITUDINAL", "LATERAL", "SPEED", "ACCELERATION", "ANGLE", "REGISTR
            "in_same_lane", "single_lane", "in_rightmost_lane", "in_front_of", "keeps_safe_distance_prec",
            "cut_in", "left_of", "no_overtaking_sign", "no_overtaking_zones", "drives_faster",
            "drives_with_slightly_higher_speed", "has_congestion_velocity", "has_slow_moving_velocity",
-           "has_queue_velocity", "brakes_abruptly", "brakes_abruptly_relative", "keeps_speed_limit"]
+           "has_queue_velocity", "brakes_abruptly", "brakes_abruptly_relative", "keeps_speed_limit",
+           "preserves_flow", "in_standstill", "reverses", "makes_u_turn", "in_leftmost_lane",
+           "interstate_broad_enough", "close_to_left_bound", "close_to_right_bound", "close_to_vehicle_left",
+           "close_to_vehicle_right"]
 
 # Scales [unit] of the four kinds of robustness; raw / scale is clipped to [-1, 1].
 LONGITUDINAL = 200.0  # [m]
@@ -258,3 +261,104 @@ def brakes_abruptly_relative(ctx, a, b):
 def keeps_speed_limit(ctx, a):
     """v_a at most the speed limit (param speed_limit, default 130 km/h). [speed]"""
     return scaled(ctx.params["speed_limit"] - a.vx, SPEED)
+
+
+# --------------------------------------------------------------------------- the rest of the interstate rules
+# R_G4, R_I1, R_I3 and R_I4 of rules/interstate_more.stl (Maierhofer et al. 2020). Their params are
+# written in that file; docs/predicates.md gives each definition and what the road model cannot carry.
+
+
+@predicate(VEHICLE, params=defaults("speed_limit", "dv_flow"))
+def preserves_flow(ctx, a):
+    """a is not slower than the road allows by dv_flow (15 m/s) or more: v_a - (speed_limit - dv_flow).
+
+    The paper's v_max is the least of the lane's limit (130 km/h where there is none), the vehicle
+    type's and the field of view's; the road model knows only the first (param speed_limit). [speed]"""
+    return scaled(a.vx - (ctx.params["speed_limit"] - ctx.params["dv_flow"]), SPEED)
+
+
+def _speed(v):
+    return np.hypot(v.vx, v.vy)
+
+
+@predicate(VEHICLE, params=defaults("v_standstill"))
+def in_standstill(ctx, a):
+    """a stands: its speed below v_standstill (0.01 m/s), v_standstill - hypot(vx, vy). [speed]"""
+    return scaled(ctx.params["v_standstill"] - _speed(a), SPEED)
+
+
+@predicate(VEHICLE, params=defaults("v_standstill"))
+def reverses(ctx, a):
+    """a drives backwards along the road faster than v_standstill: -v_standstill - vx. [speed]"""
+    return scaled(-ctx.params["v_standstill"] - a.vx, SPEED)
+
+
+@predicate(VEHICLE, params=defaults("u_turn", "v_standstill"))
+def makes_u_turn(ctx, a):
+    """a moves with its heading turned from the road's direction by u_turn (pi/2) or more:
+    min(|heading| - u_turn [angle], speed - v_standstill [speed]).
+
+    The speed part is why a standing vehicle makes no U-turn: heading is the angle of the velocity
+    (highD, the generator), which a vehicle at rest does not have (highD's -0.0 reads as pi)."""
+    turned = np.abs(np.arctan2(np.sin(a.heading), np.cos(a.heading)))  # in [0, pi], whatever the wrap
+    return np.minimum(scaled(turned - ctx.params["u_turn"], ANGLE), -in_standstill(ctx, a))
+
+
+@predicate(VEHICLE)
+def in_leftmost_lane(ctx, a):
+    """a occupies the leftmost lane L-1: dist(a, {lane L-1}). [lateral]"""
+    b = _road(ctx).bounds
+    return scaled(dist_to_lanes(a, b[-2], b[-1]), LATERAL)
+
+
+@predicate(VEHICLE, params=defaults("min_interstate_width"))
+def interstate_broad_enough(ctx, a):
+    """The carriageway is wide enough for an emergency corridor where a is: width - min_interstate_width
+    (7 m). The road has one width along its section: the span of all its lanes. [lateral]"""
+    b = _road(ctx).bounds
+    return scaled((b[-1] - b[0]) - ctx.params["min_interstate_width"] + 0.0 * a.y, LATERAL)  # NaN where absent
+
+
+def _centre_lane_bounds(ctx, a) -> tuple[np.ndarray, np.ndarray]:
+    """Right and left bound [m] of the lane holding a's centre (the nearest lane off the road)."""
+    road = _road(ctx)
+    b = road.bounds
+    lane = np.clip(np.searchsorted(b, a.y, side="right") - 1, 0, road.num_lanes - 1)
+    return b[lane], b[lane + 1]
+
+
+@predicate(VEHICLE, params=defaults("d_lane_border"))
+def close_to_left_bound(ctx, a):
+    """a's left side lies within d_lane_border (0.2 m) of the left bound of its centre lane:
+    d_lane_border - |bound - left(a)|. [lateral]"""
+    _, hi = _centre_lane_bounds(ctx, a)
+    return scaled(ctx.params["d_lane_border"] - np.abs(hi - left(a)), LATERAL)
+
+
+@predicate(VEHICLE, params=defaults("d_lane_border"))
+def close_to_right_bound(ctx, a):
+    """a's right side lies within d_lane_border (0.2 m) of the right bound of its centre lane:
+    d_lane_border - |right(a) - bound|. [lateral]"""
+    lo, _ = _centre_lane_bounds(ctx, a)
+    return scaled(ctx.params["d_lane_border"] - np.abs(right(a) - lo), LATERAL)
+
+
+def _beside(a, b):
+    """How far the boxes of a and b overlap along x [m]: hx_a + hx_b - |x_a - x_b| (> 0 side by side)."""
+    return a.hx + b.hx - np.abs(a.x - b.x)
+
+
+@predicate(VEHICLE, VEHICLE, params=defaults("d_vehicle_side"))
+def close_to_vehicle_left(ctx, a, b):
+    """b is beside a, its right side within d_vehicle_side (0.5 m) of a's left side:
+    min(d_vehicle_side - |right(b) - left(a)| [lat], hx_a + hx_b - |x_a - x_b| [lon])."""
+    side = scaled(ctx.params["d_vehicle_side"] - np.abs(right(b) - left(a)), LATERAL)
+    return np.minimum(side, scaled(_beside(a, b), LONGITUDINAL))
+
+
+@predicate(VEHICLE, VEHICLE, params=defaults("d_vehicle_side"))
+def close_to_vehicle_right(ctx, a, b):
+    """b is beside a, its left side within d_vehicle_side (0.5 m) of a's right side:
+    min(d_vehicle_side - |right(a) - left(b)| [lat], hx_a + hx_b - |x_a - x_b| [lon])."""
+    side = scaled(ctx.params["d_vehicle_side"] - np.abs(right(a) - left(b)), LATERAL)
+    return np.minimum(side, scaled(_beside(a, b), LONGITUDINAL))
