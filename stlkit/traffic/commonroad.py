@@ -37,6 +37,16 @@ MAX_SPEED = {"MAX_SPEED", "MAX_SPEED_ZONE_START", "274", "274.1"}
 ON_ROAD = 1.0  # [m] a vehicle centre this far outside a carriageway's lanes still counts as on it
 
 
+def lane_types(types) -> tuple[str, ...]:
+    """One kind of lane (LANE_TYPES) per lane from its lanelets' types: a ramp or a shoulder where
+    any of its lanelets is one, else main carriageway; () where every lane is main carriageway, as
+    on a road without lane types."""
+    def kind(found) -> str:
+        return next((k for k in ("accessRamp", "exitRamp", "shoulder") if k in found), "mainCarriageWay")
+    kinds = tuple(kind(set(t)) for t in types)
+    return () if set(kinds) <= {"mainCarriageWay"} else kinds
+
+
 def is_commonroad(path: str | Path) -> bool:
     return Path(path).suffix.lower() in SUFFIXES
 
@@ -91,7 +101,7 @@ def read_commonroad(path: str | Path) -> list[Scenario]:
         traffic = _traffic(rows, vehicles, frame, dt, file, way)
         found, limits = _signs(way, network, signs, frame)
         limit = min((v for _, v in limits), default=None)
-        road = Road(tuple(np.round(b, 9).tolist()), *frame.section, tuple(found), limit)
+        road = Road(tuple(np.round(b, 9).tolist()), *frame.section, tuple(found), limit, lane_types(way.types))
         source: dict[str, Any] = {
             "format": "commonroad", "direction": k + 1, "commonroad_path": file,
             "commonroad": {"benchmark_id": str(scenario.scenario_id), "lanes": [list(lane) for lane in way.lanes],

@@ -19,7 +19,7 @@ import pandas as pd
 from stlkit.errors import DataError
 from stlkit.traffic.files import replacing, write_text
 from stlkit.traffic.tables import read_table, require, row_number, vehicle_rows
-from stlkit.traffic.world import CHANNELS, SIGN_KINDS, Road, Scenario, Sign, Traffic
+from stlkit.traffic.world import CHANNELS, LANE_TYPES, SIGN_KINDS, Road, Scenario, Sign, Traffic
 
 __all__ = ["COLUMNS", "BOX_COLUMNS", "SIDECAR_KEYS", "sidecar_path", "read_plain", "write_plain"]
 
@@ -34,7 +34,7 @@ COLUMNS = {"frame": "int", "id": "int", **{c: "float" for c in CHANNELS}, "lengt
 #: length × width rectangle at its heading.
 BOX_COLUMNS = ("box_length", "box_width")
 #: The sidecar's keys; the first three are required.
-SIDECAR_KEYS = ("dt", "lane_bounds", "x_range", "speed_limit", "signs", "source")
+SIDECAR_KEYS = ("dt", "lane_bounds", "x_range", "speed_limit", "signs", "source", "lane_types")
 #: Scenario.source entries that describe where a scenario was read from, not what it is.
 _LOCAL = ("format", "csv_path", "tracks_path", "highd")
 
@@ -105,6 +105,7 @@ def write_plain(scenario: Scenario, csv_path: str | Path) -> None:
            "x_range": [float(road.x_min), float(road.x_max)],
            "speed_limit": None if road.speed_limit is None else float(road.speed_limit),
            "signs": [{"kind": s.kind, "x": float(s.x)} for s in road.signs],
+           **({"lane_types": list(road.lane_types)} if road.lane_types else {}),
            "source": {key: v for key, v in scenario.source.items() if key not in _LOCAL}}
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(doc, indent=2, default=_jsonable) + "\n"  # before anything is written: it may refuse
@@ -192,8 +193,13 @@ def _read_sidecar(path: Path, csv: Path) -> tuple[Road, float, dict[str, Any]]:
         raise fail(f"key 'source': expected an object, got {source!r}")
     if not isinstance(source.get("recording_meta", {}), dict):
         raise fail(f"key 'source', 'recording_meta': expected an object, got {source['recording_meta']!r}")
+    types = doc.get("lane_types", [])
+    if not (isinstance(types, list) and all(t in LANE_TYPES for t in types) and len(types) in (0, len(bounds) - 1)):
+        raise fail(f"key 'lane_types': expected one of {', '.join(LANE_TYPES)} for each of the {len(bounds) - 1} "
+                   f"lanes, got {types!r}")
     road = Road(tuple(float(b) for b in bounds), float(x_range[0]), float(x_range[1]),
-                tuple(Sign(s["kind"], float(s["x"])) for s in signs), None if limit is None else float(limit))
+                tuple(Sign(s["kind"], float(s["x"])) for s in signs), None if limit is None else float(limit),
+                tuple(types))
     return road, float(dt), source
 
 

@@ -362,3 +362,35 @@ def close_to_vehicle_right(ctx, a, b):
     min(d_vehicle_side - |right(a) - left(b)| [lat], hx_a + hx_b - |x_a - x_b| [lon])."""
     side = scaled(ctx.params["d_vehicle_side"] - np.abs(right(a) - left(b)), LATERAL)
     return np.minimum(side, scaled(_beside(a, b), LONGITUDINAL))
+
+
+# --------------------------------------------------------------------------- lane types (R_I5)
+
+
+def _occupies_lanes(ctx, a, lanes: np.ndarray) -> np.ndarray:
+    """How far a's box reaches into the nearest of these lanes [m] (> 0: it occupies one of them);
+    -inf where the road has none of them, NaN where a is absent."""
+    b = _road(ctx).bounds
+    if not len(lanes):
+        return np.where(np.isnan(a.y), np.nan, -np.inf)
+    return np.max([dist_to_lanes(a, b[i], b[i + 1]) for i in lanes], axis=0)  # a loop over a road's few lanes
+
+
+@predicate(VEHICLE)
+def on_access_ramp(ctx, a):
+    """a occupies a lane of type accessRamp: max over those lanes of dist(a, {lane}); never on a
+    road without lane types (highD). [lateral]"""
+    return scaled(_occupies_lanes(ctx, a, _road(ctx).lanes_of_type("accessRamp")), LATERAL)
+
+
+@predicate(VEHICLE)
+def on_main_carriageway(ctx, a):
+    """a occupies a lane of type mainCarriageWay (every lane of a road without lane types):
+    max over those lanes of dist(a, {lane}). [lateral]"""
+    return scaled(_occupies_lanes(ctx, a, _road(ctx).lanes_of_type("mainCarriageWay")), LATERAL)
+
+
+@predicate(VEHICLE)
+def main_carriageway_right_lane(ctx, a):
+    """a occupies the rightmost lane of the main carriageway: dist(a, {that lane}). [lateral]"""
+    return scaled(_occupies_lanes(ctx, a, _road(ctx).lanes_of_type("mainCarriageWay")[:1]), LATERAL)

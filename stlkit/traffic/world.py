@@ -19,10 +19,12 @@ import numpy as np
 
 from stlkit.errors import DataError
 
-__all__ = ["SIGN_KINDS", "EGO_LENGTH", "EGO_WIDTH", "CHANNELS", "extents", "rotated_extents", "Sign", "Road",
+__all__ = ["SIGN_KINDS", "LANE_TYPES", "EGO_LENGTH", "EGO_WIDTH", "CHANNELS", "extents", "rotated_extents", "Sign", "Road",
            "Dense", "Cut", "Traffic", "Scenario"]
 
 SIGN_KINDS = ("no_overtaking", "no_overtaking_end")
+#: The kinds of lane a road may have (CommonRoad's lanelet types of an interstate).
+LANE_TYPES = ("mainCarriageWay", "accessRamp", "exitRamp", "shoulder")
 
 #: The ego vehicle that the planner drives and that the experiments add to recorded traffic:
 #: length × width [m] (CommonRoad's vehicle type 2, a BMW 320i, as in the paper).
@@ -74,11 +76,17 @@ class Road:
     x_max: float  # [m] end of the section
     signs: tuple[Sign, ...] = ()
     speed_limit: float | None = None  # [m/s], None when there is none
+    #: What each lane is, one of LANE_TYPES per lane (CommonRoad's lanelet types); empty: every
+    #: lane is main carriageway, as on highD's roads.
+    lane_types: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         b = np.asarray(self.lane_bounds, dtype=float)
         if b.ndim != 1 or len(b) < 2 or not np.all(np.diff(b) > 0):
             raise DataError(f"lane bounds must be at least two strictly increasing values, got {self.lane_bounds}")
+        if self.lane_types and (len(self.lane_types) != len(b) - 1 or not set(self.lane_types) <= set(LANE_TYPES)):
+            raise DataError(f"lane types must be one of {', '.join(LANE_TYPES)} for each of the {len(b) - 1} lanes, "
+                            f"got {list(self.lane_types)}")
         if not self.x_max > self.x_min:
             raise DataError(f"road section must have x_max > x_min, got [{self.x_min}, {self.x_max}]")
 
@@ -90,6 +98,12 @@ class Road:
     def bounds(self) -> np.ndarray:
         """Lane bounds as an array, shape (L + 1,) [m]."""
         return np.asarray(self.lane_bounds, dtype=float)
+
+    def lanes_of_type(self, kind: str) -> np.ndarray:
+        """The indices of the lanes of one kind (LANE_TYPES), in order; every lane is main carriageway
+        on a road without lane types."""
+        types = self.lane_types or ("mainCarriageWay",) * self.num_lanes
+        return np.flatnonzero(np.asarray(types) == kind)
 
     @property
     def centres(self) -> np.ndarray:

@@ -71,7 +71,7 @@ def test_plot_writes_a_png(capsys, recording, tmp_path):
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--rule", "R_G9"], "unknown rule 'R_G9' (the rules are R_G1, R_I2, R_I6, R_G2, R_G3, R_G4, R_I1, R_I3, R_I4); did you mean"),
+    (["--rule", "R_G9"], "unknown rule 'R_G9' (the rules are R_G1, R_I2, R_I6, R_G2, R_G3, R_G4, R_I1, R_I3, R_I4, R_I5); did you mean"),
     (["--ego", "77"], "unknown ego id 77"),
     (["--param", "t_c"], "--param 't_c': expected NAME=VALUE"),
     (["--param", "t_c=soon"], "'soon' is not a finite number"),

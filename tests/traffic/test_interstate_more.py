@@ -28,7 +28,7 @@ RULES = load_rules()
 PARAMS = RULES.param_values()
 SPEED, LAT, LON, ANGLE = 69.44, 20.0, 200.0, math.pi
 LANE0, LANE1, LANE2 = 1.75, 5.25, 8.75  # lane centres [m]
-NEW_RULES = ("R_G4", "R_I1", "R_I3", "R_I4")
+NEW_RULES = ("R_G4", "R_I1", "R_I3", "R_I4", "R_I5")
 #: The new predicates of one vehicle and of two.
 ONE = ("preserves_flow", "in_standstill", "reverses", "makes_u_turn", "in_leftmost_lane",
        "interstate_broad_enough", "close_to_left_bound", "close_to_right_bound")

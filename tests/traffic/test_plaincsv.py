@@ -220,9 +220,9 @@ ROAD = {"dt": 0.04, "lane_bounds": [0.0, 3.75, 7.5, 11.25], "x_range": [0.0, 420
 @pytest.mark.parametrize("doc, message", [
     ([1, 2], "expected a JSON object"),
     ({"dt": 0.04, "lane_bounds": [0, 3.75]}, "missing key(s) 'x_range' (the keys are dt, lane_bounds, x_range, "
-                                             "speed_limit, signs, source)"),
+                                             "speed_limit, signs, source, lane_types)"),
     ({**ROAD, "lanes": 3}, "unknown key(s) 'lanes' (the keys are dt, lane_bounds, x_range, speed_limit, signs, "
-                           "source)"),
+                           "source, lane_types)"),
     ({**ROAD, "dt": 0}, "key 'dt': expected a positive number [s], got 0"),
     ({**ROAD, "dt": "0.04"}, "key 'dt': expected a positive number [s], got '0.04'"),
     ({**ROAD, "lane_bounds": [0, 3.75, 3.0]},
