@@ -18,6 +18,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from stlkit.lang.program import RuleBook
+from stlkit.planner.attribution import KINDS
 from stlkit.planner.plan import Planner
 from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
 from stlkit.traffic.monitor import check
@@ -48,6 +49,9 @@ class Episode:
     lane_status: str  # see `back_in_rightmost_lane`
     wall_s: float  # [s] of computing time
     path: dict[str, list[float]] = field(default_factory=dict, repr=False)  # x, y [m] of the ego
+    #: the collision's attribution (`stlkit.planner.attribution`): its kinds, and whether the ego caused it
+    collision_kinds: list[str] = field(default_factory=list)
+    ego_at_fault: bool = False
 
     @property
     def violated(self) -> dict[str, bool]:
@@ -73,10 +77,12 @@ def drive(planner: Planner, scenario: TrainingScenario, index: int, name: str,
     back, status = back_in_rightmost_lane(ego["x"], ego["y"], ego["heading"], env.scenario.road,
                                           env.setup.sign_x, planner.config.length, planner.config.width)
     last = out.infos[-1]
+    collisions = [c for i in out.infos for c in i.get("collisions", [])]
     return Episode(index, name, out.termination, bool(any(i["collision"] for i in out.infos)),
                    out.termination == "goal", round(float(last["t"][-1]), 6), rho, first, broken, back, status,
                    time.perf_counter() - start,
-                   {"x": ego["x"].tolist(), "y": ego["y"].tolist()} if keep_path else {})
+                   {"x": ego["x"].tolist(), "y": ego["y"].tolist()} if keep_path else {},
+                   sorted({c["kind"] for c in collisions}), any(c["ego_at_fault"] for c in collisions))
 
 
 def back_in_rightmost_lane(x: np.ndarray, y: np.ndarray, heading: np.ndarray, road: Road, sign_x: float,
@@ -125,7 +131,8 @@ def bootstrap(values: Sequence[float], rng: np.random.Generator, resamples: int 
 
 def summary(episodes: Sequence[Episode], rng: np.random.Generator) -> dict:
     """Per rule the share of violating episodes and the mean minimum robustness (with intervals),
-    collisions, goals, time to goal and the R_I6 return to the rightmost lane."""
+    collisions (all, those the ego caused and the rest, and how many episodes had each kind), goals,
+    time to goal and the R_I6 return to the rightmost lane."""
     n = len(episodes)
     rules = {}
     for rule in RULES:
@@ -136,12 +143,16 @@ def summary(episodes: Sequence[Episode], rng: np.random.Generator) -> dict:
                        "mean_min_robustness": _mean(rho), "mean_min_robustness_ci": bootstrap(rho, rng),
                        "mean_violation_s": _mean([e.violation_s[rule] for e in episodes])}
     collided = [float(e.collision) for e in episodes]
+    at_fault = [float(e.collision and e.ego_at_fault) for e in episodes]
     goals = [float(e.goal_reached) for e in episodes]
     times = [e.duration for e in episodes if e.goal_reached]
     back = [e.back_in_lane for e in episodes if e.lane_status == "returned"]
     status = {s: sum(e.lane_status == s for e in episodes) for s in ("stayed", "returned", "not_back", "no_sign")}
     return {"episodes": n, "rules": rules,
             "collisions": int(sum(collided)), "collision_share_ci": bootstrap(collided, rng),
+            "ego_at_fault_collisions": int(sum(at_fault)), "ego_at_fault_share_ci": bootstrap(at_fault, rng),
+            "not_ego_at_fault_collisions": int(sum(collided) - sum(at_fault)),
+            "collision_kinds": {k: sum(k in e.collision_kinds for e in episodes) for k in KINDS},
             "goal_reached": int(sum(goals)), "goal_share_ci": bootstrap(goals, rng),
             "mean_time_to_goal_s": _mean(times), "mean_time_to_goal_ci": bootstrap(times, rng),
             "terminations": {t: sum(e.termination == t for e in episodes)

@@ -1,11 +1,13 @@
-"""The closed loop: the ego drives through recorded traffic that replays without reacting to it.
+"""The closed loop: the ego drives through recorded traffic, replayed or reacting to it.
 
 An episode takes a recording (highD, the generator, or built by hand), resamples it to the
 planner's dt and cuts a training scenario from it with `stlkit.traffic.training.cut_scenario`: a window,
 the ego 150–350 m before its goal at 15 m/s in a gap at least 3 m from every vehicle's box, and a
 no-overtaking sign (or it drives a training scenario cut beforehand). The others replay their
-recording, as in the paper's setup; the ego follows the chosen trajectory exactly for one
-replanning interval (0.5 s = 5 steps), then the planner is asked again. An episode ends at the
+recording, as in the paper's setup, or (`EnvConfig(traffic="reactive")`) start from it and are
+driven by the generator's IDM and MOBIL, reacting to the ego (`stlkit.planner.reactive`); every
+collision is attributed (`stlkit.planner.attribution`). The ego follows the chosen trajectory
+exactly for one replanning interval (0.5 s = 5 steps), then the planner is asked again. An episode ends at the
 goal, at a collision, when the ego leaves the road, at the time limit, or when the recording has
 no more future to plan against.
 
@@ -27,9 +29,12 @@ import gymnasium
 import numpy as np
 
 from stlkit.lang.program import RuleSet
+from stlkit.planner import attribution
 from stlkit.planner.collision import overlap
-from stlkit.planner.lattice import Candidates, FrenetState
+from stlkit.planner.lattice import Candidates, FrenetState, planar_kinematics
 from stlkit.planner.plan import Plan, Planner, Situation, baseline
+from stlkit.planner.reactive import ReactiveTraffic
+from stlkit.planner.replace import MovingStart
 from stlkit.planner.rules_cost import EGO_SIGNALS, RuleCost
 from stlkit.traffic.training import TrainingScenario, cut_scenario
 from stlkit.traffic.world import CHANNELS, Dense, Road, Scenario, Traffic, extents
@@ -89,10 +94,16 @@ class EnvConfig:
     sensor_range: float = 100.0  # [m] the vehicles in the observation
     rules: tuple[str, ...] | None = None  # whose robustness `info` reports; default: the rule book's
     prediction: str = "recorded"  # what the planner sees of the others' future: "recorded" or "constant_velocity"
+    #: how the others drive: "replay" their recording, or "reactive" (IDM + MOBIL from their recorded
+    #: start, see `stlkit.planner.reactive`); reactive traffic has no recorded future, so the planner
+    #: then sees a constant-velocity prediction whatever `prediction` says
+    traffic: str = "replay"
 
     def __post_init__(self) -> None:
         if self.prediction not in ("recorded", "constant_velocity"):
             raise ValueError(f"prediction must be 'recorded' or 'constant_velocity', got {self.prediction!r}")
+        if self.traffic not in ("replay", "reactive"):
+            raise ValueError(f"traffic must be 'replay' or 'reactive', got {self.traffic!r}")
 
 
 def setup_episode(recording: Scenario, rng: np.random.Generator, config: EnvConfig, length: float, width: float,
@@ -217,9 +228,14 @@ class ReplayEnv(gymnasium.Env):
       "t": (n,) [s] since the start; "frame": (n,) sample index of the episode file;
       "ego": {channel: (n,)} with EGO_CHANNELS; "robustness": {rule: (n,)}, each rule's body at
       those samples, judged on the ego's history so far and clipped to [-1, 1];
-      "collision", "off_road", "goal_reached": bool; "termination": None, "goal", "collision",
-      "off_road", "time_limit" or "end_of_recording"; "plan": the `Plan` when the planner chose
-      (else None); "fallback": whether that plan was the fallback.
+      "collision", "off_road", "goal_reached": bool; "collisions": [{other, frame, kind,
+      ego_at_fault}] of the vehicles touching the ego when it collided (`stlkit.planner.attribution`),
+      "ego_at_fault": whether any of them is the ego's fault; "termination": None, "goal",
+      "collision", "off_road", "time_limit" or "end_of_recording"; "plan": the `Plan` when the
+      planner chose (else None); "fallback": whether that plan was the fallback.
+
+    With `EnvConfig(traffic="reactive")` the others start from their recorded state at sample 0 (or
+    their recorded entry) and are driven by `stlkit.planner.reactive.ReactiveTraffic`.
     """
 
     metadata = {"render_modes": []}
@@ -241,6 +257,7 @@ class ReplayEnv(gymnasium.Env):
         needs = [self.monitor.history_needed()] + ([self.planner.rules.history_needed()] if self.planner.rules else [])
         self.history_steps = max(needs)
         self._resampled: dict[int, Source] = {}
+        self._reactive: ReactiveTraffic | None = None  # the others, when they react
         self.setup: TrainingScenario | None = None  # the episode's window (resampled), start, goal and sign
 
     # ------------------------------------------------------------------ gymnasium API
@@ -259,13 +276,23 @@ class ReplayEnv(gymnasium.Env):
         self.setup = setup
         ids = (source.scenario if isinstance(source, TrainingScenario) else source).traffic.ids
         self.ego_id = int(ids.max()) + 1 if len(ids) else 1  # no vehicle of the recording has it
+        if isinstance(setup.ego, MovingStart):  # nor the vehicle the ego replaces
+            self.ego_id = max(self.ego_id, setup.ego.vehicle + 1)
         n_max = round(self.config.time_limit / self.dt) + self.replan_steps + 1
         self._ego = {c: np.zeros(n_max) for c in EGO_CHANNELS}
         for c, v in (("x", setup.ego.x), ("y", setup.ego.y), ("vx", setup.ego.speed), ("v", setup.ego.speed)):
             self._ego[c][0] = v
+        if isinstance(setup.ego, MovingStart):  # a recorded vehicle's whole state (`stlkit simulate --replace`)
+            self._start_moving(setup.ego)
         self._rho = {n: np.zeros(n_max) for n in self.monitor.names}
         self._n = 1  # executed samples, the start included
         self._done = False
+        self._reactive = None
+        if self.config.traffic == "reactive":
+            pc = self.planner.config
+            self._reactive = ReactiveTraffic(self.scenario.traffic, self.scenario.road, self.np_random, pc.length,
+                                             pc.width)
+            self._reactive.advance(self._ego, 0)
         rho = self._judge(0)
         return self._observe(), self._info(slice(0, 1), rho, None)
 
@@ -281,12 +308,18 @@ class ReplayEnv(gymnasium.Env):
         first = self._n
         k = first + np.arange(m)  # (m,) samples of the new states
         new = {c: path[c][1:m + 1] for c in EGO_CHANNELS}  # (m,) each
-        hit, off, goal = self._events(new, k)
+        if self._reactive is not None:  # the others react to where the ego will be at each sample
+            for c in EGO_CHANNELS:
+                self._ego[c][first:first + m] = new[c]
+            self._reactive.advance(self._ego, first + m - 1)
+        touching, ids, off, goal = self._events(new, k)
+        hit = touching.any(axis=0)
         stop = hit | off | goal
         n_new = int(np.argmax(stop)) + 1 if stop.any() else m  # the episode ends at the first event
         for c in EGO_CHANNELS:
             self._ego[c][first:first + n_new] = new[c][:n_new]
         self._n += n_new
+        collisions = self._attribute(first + n_new - 1, ids[touching[:, n_new - 1]]) if hit[n_new - 1] else []
         rho = self._judge(first)
         termination = None
         if stop.any():
@@ -299,7 +332,8 @@ class ReplayEnv(gymnasium.Env):
         self._done = termination is not None
         info = self._info(slice(first, first + n_new), rho, plan, termination,
                           collision=bool(hit[:n_new].any()), off_road=bool(off[:n_new].any()),
-                          goal_reached=bool(goal[:n_new].any()))
+                          goal_reached=bool(goal[:n_new].any()), collisions=[c.to_json() for c in collisions],
+                          ego_at_fault=any(c.ego_at_fault for c in collisions))
         terminated = termination in ("goal", "collision", "off_road")
         truncated = termination in ("time_limit", "end_of_recording")
         return self._observe(), float(self.reward_fn(info)), terminated, truncated, info
@@ -311,7 +345,7 @@ class ReplayEnv(gymnasium.Env):
         i = self._n - 1  # the current sample
         h = min(i, self.history_steps)
         others = self._window(i - h, i + self.horizon + 1)
-        if self.config.prediction == "constant_velocity":
+        if self.config.prediction == "constant_velocity" or self._reactive is not None:
             others = _constant_velocity(others, h, self.dt)
         history = {c: self._ego[c][i - h:i].copy() for c in EGO_SIGNALS}
         return Situation(self.ego().frenet(), self.scenario.road, self.setup.goal_x, self.setup.ego.y, others,
@@ -346,8 +380,12 @@ class ReplayEnv(gymnasium.Env):
         trajectory file.
         """
         n, tr = self._n, self.scenario.traffic
-        vehicles = np.flatnonzero(tr.start < n)
-        d = tr.window(0, n, vehicles)
+        if self._reactive is None:
+            vehicles = np.flatnonzero(tr.start < n)
+            d = tr.window(0, n, vehicles)
+        else:  # those the reactive traffic showed
+            vehicles = np.flatnonzero(self._reactive.present[:, :n].any(axis=1))
+            d = self._reactive.window(0, n, vehicles)
         ego = {c: self._ego[c][:n][None] for c in CHANNELS}
         channels = {c: np.vstack([getattr(d, c), ego[c]]) for c in CHANNELS}
         pc = self.planner.config
@@ -357,7 +395,8 @@ class ReplayEnv(gymnasium.Env):
                                      np.append(tr.vehicle_class[vehicles], "Car").astype(object), **channels)
         s = self.setup
         source = {"simulation": {"ego_id": self.ego_id, "window_start": s.t0, "start_x": s.ego.x, "start_y": s.ego.y,
-                                 "goal_x": s.goal_x, "sign_x": s.sign_x, "dt": self.dt,
+                                 "goal_x": s.goal_x, "sign_x": s.sign_x if math.isfinite(s.sign_x) else None,
+                                 "dt": self.dt, **({"traffic": "reactive"} if self._reactive is not None else {}),
                                  "source": {k: v for k, v in self.scenario.source.items()
                                             if isinstance(v, (int, float, str))}}}
         return Scenario(self.scenario.road, traffic, source)
@@ -378,10 +417,39 @@ class ReplayEnv(gymnasium.Env):
                                               source={**item.source, "scenario_index": index}))
         return self._resampled[index]
 
+    def others(self, t0: int, t1: int) -> Dense:
+        """The other vehicles over episode samples t0 .. t1-1 as they drove: recorded, or simulated when reactive.
+
+        Reactive traffic is known only up to the samples simulated so far (absent beyond).
+        """
+        return self._window(t0, t1)
+
     def _window(self, t0: int, t1: int) -> Dense:
+        if self._reactive is not None:
+            return self._reactive.window(t0, t1)
         tr = self.scenario.traffic
         vehicles = np.flatnonzero((tr.start < t1) & (tr.end > t0))
         return tr.window(t0, t1, vehicles)
+
+    def _start_moving(self, start: MovingStart) -> None:
+        """Sample 0 of the ego from a recorded vehicle's state: its velocity, acceleration and what follows from them."""
+        for c in ("vy", "ax", "ay"):
+            self._ego[c][0] = getattr(start, c)
+        heading, v, a, curvature, yaw_rate = planar_kinematics(*(np.array([getattr(start, c)])
+                                                                 for c in ("speed", "ax", "vy", "ay")))
+        for c, value in (("heading", heading), ("v", v), ("a", a), ("curvature", curvature), ("yaw_rate", yaw_rate)):
+            self._ego[c][0] = float(value[0])
+
+    def _attribute(self, k: int, ids: np.ndarray) -> list[attribution.Collision]:
+        """Who is at fault in the ego's collision at episode sample k with the vehicles `ids`."""
+        lo = max(k - attribution.history_samples(self.dt), 0)
+        d = self._window(lo, k + 1)
+        rows = np.flatnonzero(np.isin(d.ids, ids))
+        d = replace(d, ids=d.ids[rows], length=d.length[rows], width=d.width[rows], present=d.present[rows],
+                    **{c: getattr(d, c)[rows] for c in CHANNELS})
+        ego = {c: self._ego[c][lo:k + 1] for c in ("x", "y", "heading")}
+        pc = self.planner.config
+        return attribution.attribute(ego, pc.length, pc.width, d, self.dt, k)
 
     def _check_action(self, action: Candidates) -> dict[str, np.ndarray]:
         if not isinstance(action, Candidates) or len(action) != 1:
@@ -397,7 +465,8 @@ class ReplayEnv(gymnasium.Env):
                 "yaw_rate": action.yaw_rate[0], "curvature": action.curvature[0]}
 
     def _events(self, new: dict[str, np.ndarray], k: np.ndarray):
-        """Collision, leaving the road and reaching the goal at each new sample, (m,) bool each."""
+        """Which vehicle touches the ego at each new sample (N, m) and their ids (N,); leaving the road and
+        reaching the goal at each new sample, (m,) bool each."""
         pc = self.planner.config
         d = self._window(int(k[0]), int(k[-1]) + 1)  # (N, m)
         present = d.present
@@ -407,7 +476,7 @@ class ReplayEnv(gymnasium.Env):
         _, half_y = extents(pc.length, pc.width, new["heading"])
         road = self.scenario.road
         off = (new["y"] - half_y < road.bounds[0] - 1e-6) | (new["y"] + half_y > road.bounds[-1] + 1e-6)
-        return hit.any(axis=0), off, new["x"] >= self.setup.goal_x
+        return hit, d.ids, off, new["x"] >= self.setup.goal_x
 
     def _judge(self, first: int) -> dict[str, np.ndarray]:
         """Robustness of each rule at episode samples first .. n-1, stored and returned."""
@@ -422,7 +491,8 @@ class ReplayEnv(gymnasium.Env):
     def _info(self, s: slice, rho, plan: Plan | None, termination: str | None = None, **flags) -> dict:
         frames = np.arange(s.start, s.stop)
         return {"t": frames * self.dt, "frame": frames, "ego": {c: v[s].copy() for c, v in self._ego.items()},
-                "robustness": rho, "collision": False, "off_road": False, "goal_reached": False, **flags,
+                "robustness": rho, "collision": False, "off_road": False, "goal_reached": False, "collisions": [],
+                "ego_at_fault": False, **flags,
                 "termination": termination, "plan": plan,
                 "fallback": bool(plan is not None and plan.selection.fallback)}
 

@@ -4,6 +4,11 @@ Writes into --out: `episode.csv` with `episode.road.json` (the plain trajectory 
 the other vehicles, ready for `stlkit check`), `summary.json` (also printed), `episode.png` (the road,
 the vehicles, the ego's path and the candidate fan at a few replanning steps) and, with --animate,
 `episode.gif`.
+
+The ego is added to the recording at a drawn start (the seed's), or takes over a recorded vehicle
+(`--replace ID`), so that a situation built by hand and written as a recording can be driven as it
+is; `--reactive` lets the other vehicles react to it; `--critic shipped` adds the critics that ship
+in the package, as the experiment's learned planner does.
 """
 
 HELP = "drive an ego through a recording with the baseline planner (and trained critics); write the episode, a summary and a picture"
@@ -16,7 +21,9 @@ def add_arguments(p) -> None:
                    help="baseline: standard costs and the immediate rule-robustness cost (default)")
     p.add_argument("--critic", action="append", metavar="RUN_DIR[:WEIGHT]", default=[],
                    help="add a trained critic's value V to the cost as -WEIGHT*V (repeatable); a training run "
-                        "folder or its critic.pt; WEIGHT defaults to the one the critic was trained with")
+                        "folder or its critic.pt; WEIGHT defaults to the one the critic was trained with; "
+                        "'shipped' adds the critics shipped in the package with the experiment's weight, as "
+                        "its learned planner (shipped:WEIGHT for another weight)")
     p.add_argument("--seed", type=int, default=0, help="seed of the scenario, start, goal and sign (default 0)")
     p.add_argument("--out", metavar="DIR", default="simulation", help="output folder (default: simulation)")
     p.add_argument("--animate", action="store_true", help="also write an animated GIF (needs pillow)")
@@ -27,10 +34,20 @@ def add_arguments(p) -> None:
     p.add_argument("--level", type=int, choices=(0, 1, 2, 3), default=1, help="sampling level (default 1)")
     p.add_argument("--rulebook", action="store_true", help="choose by the rule book first, then by cost")
     p.add_argument("--time-limit", type=float, default=40.0, metavar="SEC", help="episode time limit [s] (default 40)")
+    p.add_argument("--horizon", metavar="SEC",
+                   help=f"planning horizon [s], a multiple of 0.1 in [{HORIZON[0]:g}, {HORIZON[1]:g}] (default 2)")
+    p.add_argument("--replace", metavar="ID",
+                   help="the planner takes over recorded vehicle ID from its first frame, with its state; its "
+                        "goal is the vehicle's last x, and the vehicle leaves the traffic (no start is drawn)")
+    p.add_argument("--reactive", action="store_true",
+                   help="the other vehicles react: IDM + MOBIL of the generator from their recorded state")
 
 
-def _critic(spec: str):
-    """(critic cost, weight) from RUN_DIR[:WEIGHT]."""
+HORIZON = (0.5, 10.0)  # [s] the horizons --horizon accepts: at least one replanning interval
+
+
+def _critics(spec: str) -> list:
+    """[(critic cost, weight)] from RUN_DIR[:WEIGHT], or those shipped in the package from shipped[:WEIGHT]."""
     import json
     import math
     from pathlib import Path
@@ -38,8 +55,10 @@ def _critic(spec: str):
     from stlkit.errors import UsageError
 
     path, sep, weight = spec.rpartition(":") if ":" in spec else (spec, "", "")
-    if not Path(path).exists():
+    shipped = path == "shipped"
+    if not shipped and not Path(path).exists():
         raise UsageError(f"--critic {spec!r}: no training run or checkpoint at {path}")
+    w = None
     if sep:
         try:
             w = float(weight)
@@ -47,12 +66,63 @@ def _critic(spec: str):
             raise UsageError(f"--critic {spec!r}: the weight {weight!r} is not a number") from None
         if not (math.isfinite(w) and w >= 0):
             raise UsageError(f"--critic {spec!r}: the weight must be a finite number of 0 or more, got {weight!r}")
-    else:
+    if shipped:
+        return _shipped(spec, w)
+    if w is None:
         config = Path(path) / "config.json" if Path(path).is_dir() else Path(path).with_name("config.json")
         w = json.loads(config.read_text()).get("value_weight", 0.1) if config.is_file() else 0.1
     from stlkit.learning.agent import load_critic_cost
 
-    return load_critic_cost(path), w
+    return [(load_critic_cost(path), w)]
+
+
+def _shipped(spec: str, weight: float | None) -> list:
+    """The shipped critics with the weight of the experiment they come from, as `stlkit.learning.experiment.planners`
+    gives its learned planner (and `stlkit demo` drives it)."""
+    import json
+
+    from stlkit.errors import UsageError
+    from stlkit.learning.experiment import SHIPPED, load_critics
+
+    folders = {rule: SHIPPED / rule for rule in ("R_I2", "R_I6", "R_G1")}
+    if not all((f / "critic.pt").exists() for f in folders.values()):
+        raise UsageError(f"--critic {spec!r}: no critics are shipped in {SHIPPED}; run `stlkit experiment --out DIR "
+                         "--ship` first")
+    if weight is None:
+        weight = float(json.loads((SHIPPED / "experiment.json").read_text())["critic_weight"])
+    return [(critic, weight) for critic in load_critics(folders).values()]
+
+
+def _planner_config(args):
+    """The planner's configuration from --level and --horizon; a bad horizon is a UsageError."""
+    import math
+
+    from stlkit.errors import UsageError
+    from stlkit.planner.lattice import PlannerConfig
+
+    if args.horizon is None:
+        return PlannerConfig(level=args.level)
+    try:
+        h = float(args.horizon)
+    except ValueError:
+        h = math.nan
+    ok = math.isfinite(h) and HORIZON[0] - 1e-9 <= h <= HORIZON[1] + 1e-9 and abs(h * 10 - round(h * 10)) < 1e-6
+    if not ok:
+        raise UsageError(f"--horizon must be a multiple of 0.1 s in [{HORIZON[0]:g}, {HORIZON[1]:g}] s, "
+                         f"got {args.horizon!r}")
+    return PlannerConfig(level=args.level, horizon=round(h * 10) / 10)
+
+
+def _check_critic_reach(critics, config) -> None:
+    """Each critic values points along a candidate; the horizon must reach the farthest of them."""
+    from stlkit.errors import UsageError
+
+    for critic, _ in critics:
+        points = getattr(critic, "points", None)
+        if points is not None and int(max(points)) > config.steps:
+            raise UsageError(f"--horizon {config.horizon:g}: the critic {getattr(critic, 'name', '')} values states "
+                             f"up to {int(max(points)) * config.dt:g} s along a candidate; give --horizon "
+                             f"{int(max(points)) * config.dt:g} or more")
 
 
 def run(args) -> int:
@@ -66,8 +136,8 @@ def run(args) -> int:
         raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
     if not args.time_limit > 0:
         raise UsageError(f"--time-limit must be positive, got {args.time_limit}")
+    config = _planner_config(args)
 
-    from stlkit.planner.lattice import PlannerConfig
     from stlkit.planner.plan import baseline
     from stlkit.planner.sim import EnvConfig, ReplayEnv
     from stlkit.traffic.batch import with_signs
@@ -89,9 +159,13 @@ def run(args) -> int:
     if not scenarios:
         raise UsageError(f"{path}: the recording holds no vehicles")
 
-    critics = [_critic(spec) for spec in args.critic]
-    planner = baseline(PlannerConfig(level=args.level), rulebook_mode=args.rulebook, critics=critics)
-    env = ReplayEnv(scenarios, planner, EnvConfig(time_limit=args.time_limit))
+    critics = [c for spec in args.critic for c in _critics(spec)]
+    _check_critic_reach(critics, config)
+    planner = baseline(config, rulebook_mode=args.rulebook, critics=critics)
+    env_config = EnvConfig(time_limit=args.time_limit, traffic="reactive" if args.reactive else "replay")
+    if args.replace is not None:
+        scenarios = [_replaced(scenarios, _vehicle_id(args.replace), path, env_config, config)]
+    env = ReplayEnv(scenarios, planner, env_config)
     obs, info = env.reset(seed=args.seed)  # the cutter's TraceError names what does not fit
     fans = []  # (episode sample, x (B, K), y (B, K), valid (B,), chosen index) per replanning step
     done = False
@@ -118,8 +192,36 @@ def run(args) -> int:
     return 0
 
 
+def _vehicle_id(text: str) -> int:
+    from stlkit.errors import UsageError
+
+    try:
+        return int(text)
+    except ValueError:
+        raise UsageError(f"--replace takes a vehicle id (an integer), got {text!r}") from None
+
+
+def _replaced(scenarios, vehicle_id: int, path, env_config, config):
+    """The training scenario in which the ego takes over vehicle `vehicle_id` of whichever direction holds it."""
+    from stlkit.errors import StlError, UsageError
+    from stlkit.planner.replace import replaced
+
+    holding = [s for s in scenarios if vehicle_id in set(s.traffic.ids.tolist())]
+    if not holding:
+        ids = sorted(i for s in scenarios for i in s.traffic.ids.tolist())
+        raise UsageError(f"--replace {vehicle_id}: no vehicle {vehicle_id} in the recording (ids {ids[0]}–{ids[-1]})",
+                         file=str(path))
+    try:
+        return replaced(holding[0], vehicle_id, env_config.time_limit + config.horizon,
+                        config.horizon + config.replan_interval, config.length, config.width)
+    except StlError as err:
+        raise err.located(file=str(path)) from None
+
+
 def _summary(env, info, path, args, fans) -> dict:
     import numpy as np
+
+    from stlkit.planner.attribution import count
 
     setup, dt = env.setup, env.dt
     n = len(env.trajectory["x"])
@@ -129,14 +231,23 @@ def _summary(env, info, path, args, fans) -> dict:
         rules[name] = {"robustness": round(float(rho.min()), 6), "satisfied": not len(bad),
                        "first_violation_s": round(float(bad[0] * dt), 6) if len(bad) else None}
     collided = info["collision"]
-    return {"recording": str(path), "direction": env.scenario.source.get("direction"),
-            "scenario": env.scenario.source.get("scenario_index"), "seed": args.seed, "planner": args.planner,
-            "ego_id": env.ego_id, "start": {"t_s": round(setup.t0 * dt, 6), "x": round(setup.ego.x, 3),
-                                            "y": round(setup.ego.y, 3), "speed": setup.ego.speed},
-            "goal_x": round(setup.goal_x, 3),
+    source = env.scenario.source
+    replaced = source.get("replaced")
+    ego = env.trajectory
+    start = {"t_s": round(source["start_s"] if replaced is not None else setup.t0 * dt, 6),
+             "x": round(setup.ego.x, 3), "y": round(setup.ego.y, 3), "speed": setup.ego.speed,
+             **({"vy": round(float(ego["vy"][0]), 6), "ax": round(float(ego["ax"][0]), 6),
+                 "ay": round(float(ego["ay"][0]), 6)} if replaced is not None else {})}
+    tally = count(info["collisions"])
+    return {"recording": str(path), "direction": source.get("direction"),
+            "scenario": source.get("scenario_index"), "seed": args.seed, "planner": args.planner,
+            "traffic": env.config.traffic, "horizon_s": env.planner.config.horizon, "replaced": replaced,
+            "ego_id": env.ego_id, "start": start, "goal_x": round(setup.goal_x, 3),
             "signs": [{"kind": s.kind, "x": round(s.x, 3)} for s in env.scenario.road.signs],
             "steps": len(fans), "duration_s": round((n - 1) * dt, 6), "termination": info["termination"],
             "goal_reached": info["termination"] == "goal", "collisions": int(collided),
+            "ego_at_fault_collisions": int(tally["ego_at_fault"] > 0),
+            "collision_details": info["collisions"],
             "fallbacks": int(sum(f[4] < 0 for f in fans)), "rules": rules}
 
 
@@ -144,8 +255,11 @@ def _print(summary: dict) -> None:
     print(f"{summary['recording']}: ego {summary['ego_id']} from x = {summary['start']['x']:.1f} m at "
           f"t = {summary['start']['t_s']:.1f} s to x = {summary['goal_x']:.1f} m")
     print(f"  {summary['termination']} after {summary['duration_s']:.1f} s ({summary['steps']} replanning steps); "
-          f"goal reached: {'yes' if summary['goal_reached'] else 'no'}; collisions: {summary['collisions']}; "
-          f"fallbacks: {summary['fallbacks']}")
+          f"goal reached: {'yes' if summary['goal_reached'] else 'no'}; collisions: {summary['collisions']} "
+          f"(ego at fault: {summary['ego_at_fault_collisions']}); fallbacks: {summary['fallbacks']}")
+    for c in summary["collision_details"]:
+        print(f"  collision with vehicle {c['other']} at {c['frame']}: {c['kind']}, "
+              + ("the ego's fault" if c["ego_at_fault"] else "not the ego's fault"))
     for name, r in summary["rules"].items():
         verdict = "ok" if r["satisfied"] else f"violated from {r['first_violation_s']:.1f} s"
         print(f"  {name:<6} robustness {r['robustness']:+.4f}  {verdict}")

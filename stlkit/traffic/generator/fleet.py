@@ -58,9 +58,9 @@ def draw_fleet(rng: np.random.Generator, config: GeneratorConfig, t0: float, t1:
     flow = config.density / 1000.0 * mean_speed * regular_lanes  # [veh/s] regular inflow
     # The road must be full at t0: arrivals start early enough for slow traffic to cover it.
     early = t0 - span / 10.0
-    cars = _cars(rng, _arrivals(rng, flow * (1 - config.truck_share), early, t1), config.cut_ins)
+    cars = draw_cars(rng, _arrivals(rng, flow * (1 - config.truck_share), early, t1), config.cut_ins)
     cars.lane = _entry_lanes(rng, cars.v0, regular_lanes, config.truck_share)
-    trucks = _trucks(rng, _arrivals(rng, flow * config.truck_share, early, t1), config.slow_trucks)
+    trucks = draw_trucks(rng, _arrivals(rng, flow * config.truck_share, early, t1), config.slow_trucks)
     fleet = cars.concat(trucks)
     if config.congested_left is not None:
         v = config.congested_left
@@ -91,7 +91,7 @@ def _arrivals(rng: np.random.Generator, rate: float, t0: float, t1: float) -> np
     return np.sort(rng.uniform(t0, t1, rng.poisson(rate * (t1 - t0))))
 
 
-def _cars(rng: np.random.Generator, t_arr: np.ndarray, aggressive_share: float) -> Table:
+def draw_cars(rng: np.random.Generator, t_arr: np.ndarray, aggressive_share: float) -> Table:
     n = len(t_arr)
     aggressive = rng.random(n) < aggressive_share
     return Table(
@@ -119,7 +119,7 @@ def _cars(rng: np.random.Generator, t_arr: np.ndarray, aggressive_share: float) 
     )
 
 
-def _trucks(rng: np.random.Generator, t_arr: np.ndarray, slow_share: float) -> Table:
+def draw_trucks(rng: np.random.Generator, t_arr: np.ndarray, slow_share: float) -> Table:
     n = len(t_arr)
     semi = rng.random(n) < 0.75
     slow = rng.random(n) < slow_share
@@ -149,7 +149,7 @@ def _trucks(rng: np.random.Generator, t_arr: np.ndarray, slow_share: float) -> T
 
 def _queue(rng: np.random.Generator, t_arr: np.ndarray, speed: float, lane: int) -> Table:
     """Cars bound to the leftmost lane at about `speed` [m/s], e.g. queueing for a left exit."""
-    q = _cars(rng, t_arr, 0.0)
+    q = draw_cars(rng, t_arr, 0.0)
     # Saturated lanes enter at 90 % of the desired speed (see `simulate`) and keep that speed.
     q.v0 = speed / 0.9 * rng.uniform(0.97, 1.03, len(q))
     q.T = rng.uniform(1.0, 1.4, len(q))

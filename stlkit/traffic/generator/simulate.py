@@ -67,7 +67,7 @@ def simulate(config: GeneratorConfig, road: Road, rng: np.random.Generator,
     warm_steps = round(WARM_UP / STEP)
     span = UPSTREAM + (road.x_max - road.x_min) + DOWNSTREAM
     fleet = draw_fleet(rng, config, -warm_steps * STEP, n_steps * STEP, span)
-    sim = _Simulation(fleet, road, config.hard_braking, rng)
+    sim = Simulation(fleet, road, config.hard_braking, rng)
     sim.fill(-warm_steps * STEP)
     for j in range(-warm_steps, n_steps):
         sim.step(j, record=j >= 0)
@@ -76,7 +76,7 @@ def simulate(config: GeneratorConfig, road: Road, rng: np.random.Generator,
     return fleet, sim.steps()
 
 
-class _LaneIndex:
+class LaneIndex:
     """The vehicles on the road sorted by (lane, x); a vehicle changing lanes is in both lanes."""
 
     def __init__(self, lane: np.ndarray, lane_from: np.ndarray, x: np.ndarray) -> None:
@@ -103,7 +103,7 @@ class _LaneIndex:
         return np.where(hit, self.veh[jj], -1)
 
 
-class _Simulation:
+class Simulation:
     """The vehicles on the road (a `Table`) and the rules that move them by one step."""
 
     def __init__(self, fleet: Table, road: Road, braking_rate: float, rng: np.random.Generator) -> None:
@@ -158,7 +158,7 @@ class _Simulation:
         rows, x, v = (np.concatenate(parts) for parts in zip(*placed))
         self.on = self._arrive(rows, x, v, t)
 
-    def _enter(self, index: _LaneIndex, t: float) -> bool:
+    def _enter(self, index: LaneIndex, t: float) -> bool:
         """Let the first waiting vehicle of each lane enter when it has arrived and fits.
 
         It enters at its desired speed when the IDM would then brake at most b/2 behind the last
@@ -199,9 +199,9 @@ class _Simulation:
 
     def step(self, j: int, record: bool) -> None:
         t = j * STEP
-        index = _LaneIndex(self.on.lane, self.on.lane_from, self.on.x)
+        index = LaneIndex(self.on.lane, self.on.lane_from, self.on.x)
         if self._enter(index, t):
-            index = _LaneIndex(self.on.lane, self.on.lane_from, self.on.x)
+            index = LaneIndex(self.on.lane, self.on.lane_from, self.on.x)
         on = self.on
         n = len(on)
         everyone = np.arange(n)
@@ -245,7 +245,7 @@ class _Simulation:
         bj, fj = np.where(has, back, 0), np.where(has, front, 0)
         return np.where(has, on.x[fj] - on.x[bj] - 0.5 * (on.length[fj] + on.length[bj]), np.inf)
 
-    def _lane_accel(self, c: np.ndarray, lane: np.ndarray, lead: np.ndarray, index: _LaneIndex) -> np.ndarray:
+    def _lane_accel(self, c: np.ndarray, lane: np.ndarray, lead: np.ndarray, index: LaneIndex) -> np.ndarray:
         """Acceleration [m/s²] of vehicles c driving in `lane` behind `lead`, shape (n,).
 
         Besides the IDM towards the leader, a driver above V_CRIT does not pass a slower leader
@@ -260,7 +260,7 @@ class _Simulation:
         limit = np.maximum(self._follow(c, left), -on.b[c])
         return np.where(slower_left, np.minimum(a, limit), a)
 
-    def _change_lanes(self, index: _LaneIndex, a: np.ndarray, lead: np.ndarray, braking: np.ndarray,
+    def _change_lanes(self, index: LaneIndex, a: np.ndarray, lead: np.ndarray, braking: np.ndarray,
                       t: float, to_right: bool) -> None:
         on = self.on
         target = on.lane + (-1 if to_right else 1)
@@ -290,7 +290,7 @@ class _Simulation:
         on.y0[go] = on.y1[go]
         on.y1[go] = self.centres[lanes] + on.offset[go]
 
-    def _start_braking(self, index: _LaneIndex, t: float) -> None:
+    def _start_braking(self, index: LaneIndex, t: float) -> None:
         """Now and then, a vehicle in the section with a follower close behind brakes hard."""
         if self.braking_rate == 0 or self.rng.random() >= self.braking_rate * STEP / 60.0:
             return
