@@ -159,7 +159,7 @@ class Monitor:
 
         def signals(block: np.ndarray, present: np.ndarray):
             channel = {name: block[i] for i, name in enumerate(CHANNELS)}
-            size = lambda i: np.nanmax(np.where(present, block[i], np.nan), axis=1, initial=0.0)  # (N,)
+            size = lambda i: np.fmax.reduce(block[i], axis=1)  # (N,) NaN where absent, and a vehicle is present once
             recorded = None if np.isnan(block[box][present]).all() else (lambda: (block[box], block[box + 1]))
             return vehicle_signals(channel.__getitem__, size(length), size(width), present, self.rotated,
                                    box=recorded)
@@ -185,15 +185,16 @@ def _field(frame: Mapping, name: str, who: str):
 
 def _vehicles(others: Mapping[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
     """The ids (N,) and fields (C, N) of the other vehicles of a frame."""
-    if not others or len(np.atleast_1d(others.get("id", []))) == 0:
+    if not others:
         return np.zeros(0, dtype=np.int64), np.zeros((len(FRAME_FIELDS), 0))
     if "id" not in others:
         raise UsageError("the other vehicles lack 'id'")
     ids = np.asarray(others["id"]).astype(np.int64).ravel()
     if len(np.unique(ids)) != len(ids):
         raise UsageError("the other vehicles of a frame must have distinct ids")
-    values = np.array([np.broadcast_to(np.asarray(_field(others, name, "the other vehicles"), dtype=float),
-                                       ids.shape) for name in FRAME_FIELDS])
+    values = np.empty((len(FRAME_FIELDS), len(ids)))
+    for i, name in enumerate(FRAME_FIELDS):  # a loop over the fields, each filled for all vehicles
+        values[i] = others[name] if name in others else _field(others, name, "the other vehicles")
     return ids, values
 
 

@@ -124,6 +124,8 @@ def test_a_frame_without_a_field_is_refused():
     with pytest.raises(UsageError, match="the ego lacks 'length'"):
         m.step({"x": 0.0, "y": 1.0, "vx": 30.0, "vy": 0.0, "width": 1.8})
     ego = {"x": 0.0, "y": 1.0, "vx": 30.0, "vy": 0.0, "length": 4.5, "width": 1.8}
+    with pytest.raises(UsageError, match="the other vehicles lack 'id'"):
+        m.step(ego, {k: np.array([v]) for k, v in ego.items()})
     with pytest.raises(UsageError, match="distinct ids"):
         m.step(ego, {"id": np.array([3, 3]), **{k: np.array([v, v]) for k, v in ego.items()}})
 
