@@ -4,7 +4,9 @@
 
 - `stlkit/Replay-v0`: replayed traffic, a Discrete manoeuvre action (lane keep/left/right × speed
   level) that the lattice planner turns into a feasible trajectory;
-- `stlkit/ReplayContinuous-v0`: the same with a Box action (target lateral offset, target speed).
+- `stlkit/ReplayContinuous-v0`: the same with a Box action (target lateral offset, target speed);
+- `stlkit/ReplayReactive-v0`: the Discrete action among reactive traffic, which starts from the
+  recording and then follows IDM + MOBIL, reacting to the ego (`EnvConfig(traffic="reactive")`).
 
 `RuleMonitor(env, rules=..., reward=...)` judges a highway-env environment (highway-v0,
 highway-fast-v0) by the rules at every step; `export_episode` writes a monitored episode as a
@@ -21,7 +23,8 @@ __all__ = ["RuleMonitor", "export_episode", "ReplayGym", "RulebookReward", "Wind
            "ENV_IDS"]
 
 ENV_IDS = {"stlkit/Replay-v0": {"action_type": "discrete"},
-           "stlkit/ReplayContinuous-v0": {"action_type": "continuous"}}
+           "stlkit/ReplayContinuous-v0": {"action_type": "continuous"},
+           "stlkit/ReplayReactive-v0": {"action_type": "discrete", "traffic": "reactive"}}
 
 
 def register() -> None:

@@ -10,7 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["graph_arrays", "to_graph"]
+__all__ = ["graph_arrays", "to_graph", "present_now"]
+
+
+def present_now(env, k: int):
+    """The other vehicles present at episode sample k of a `ReplayEnv`, as a Dense (N, 1) window, as
+    they drove: recorded, or simulated when the traffic is reactive."""
+    from stlkit.planner.rules_cost import take
+
+    d = env.others(k, k + 1)
+    return take(d, np.flatnonzero(d.present[:, 0]))
 
 
 def graph_arrays(env, k: int) -> dict[str, np.ndarray]:
@@ -18,8 +27,7 @@ def graph_arrays(env, k: int) -> dict[str, np.ndarray]:
     array}: x (Nn, 4), edge_index (2, E), edge_attr (E, 6), batch (Nn,), ego_index (1,), ego_attr (1, 12)."""
     from stlkit.learning.graph import StateBatch, build_graph
 
-    tr = env.scenario.traffic
-    others = tr.window(k, k + 1, np.flatnonzero((tr.start <= k) & (tr.end > k)))  # (N, 1)
+    others = present_now(env, k)  # (N, 1)
     e = env.ego(k)
     states = StateBatch.from_dense(env.scenario.road, others, np.zeros(1, np.int64), **{n: np.array([v]) for n, v in (
         ("x", e.x), ("y", e.y), ("vx", e.vx), ("vy", e.vy), ("ax", e.ax), ("yaw_rate", e.yaw_rate),

@@ -26,6 +26,7 @@ import gymnasium
 import numpy as np
 
 from stlkit.envs.collisions import attribute
+from stlkit.envs.graph_info import present_now
 from stlkit.envs.maneuvers import COMMAND_WEIGHT, ContinuousManeuvers, DiscreteManeuvers, commanded
 from stlkit.envs.render import draw
 from stlkit.envs.replay_obs import encode, observation_space
@@ -89,14 +90,15 @@ class ReplayGym(gymnasium.Env):
                  planner: Planner | None = None, level: int = 1, config: EnvConfig | None = None,
                  rules: Sequence[str] | None = None, reward: Callable[[dict], float] | None = None,
                  rule_weight: float = 1.0, collision_penalty: float = 10.0, base: float = 10.0,
-                 graph: bool = True, command_weight: float = COMMAND_WEIGHT, render_mode: str | None = None) -> None:
+                 graph: bool = True, command_weight: float = COMMAND_WEIGHT, render_mode: str | None = None,
+                 traffic: str | None = None) -> None:
         if action_type not in ACTION_TYPES:
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         config = config or EnvConfig()
         rule_set, names = choose_rules(rules if rules is not None else config.rules)
-        config = EnvConfig(**{**config.__dict__, "rules": names})
+        config = EnvConfig(**{**config.__dict__, "rules": names, **({"traffic": traffic} if traffic else {})})
         self.replay = ReplayEnv(load_recordings(recording), planner or Planner(PlannerConfig(level=level)), config,
                                 rules=rule_set)
         self.maneuvers = DiscreteManeuvers(tuple(float(v) for v in speed_levels)) if action_type == "discrete" \
@@ -171,7 +173,8 @@ class ReplayGym(gymnasium.Env):
                "fallback": bool(plan is not None and plan.selection.fallback),
                "target": None if plan is None else {"y": float(plan.trajectory.target_d[0]),
                                                     "speed": float(plan.trajectory.target_speed[0])},
-               "collision_with": self._attribution(int(frames[-1])) if info["collision"] else []}
+               "collision_with": self._attribution(int(frames[-1])) if info["collision"] else [],
+               "collisions": list(info["collisions"]), "ego_at_fault": bool(info["ego_at_fault"])}
         if self.graph:
             from stlkit.envs.graph_info import graph_arrays
 
@@ -179,7 +182,7 @@ class ReplayGym(gymnasium.Env):
         return out
 
     def _attribution(self, k: int) -> list[dict]:
-        tr, e, pc = self.replay.scenario.traffic, self.replay.ego(k), self.replay.planner.config
-        d = tr.window(k, k + 1, np.flatnonzero((tr.start <= k) & (tr.end > k)))
+        e, pc = self.replay.ego(k), self.replay.planner.config
+        d = present_now(self.replay, k)
         return attribute(e.x, e.y, e.heading, pc.length, pc.width, d.ids, d.x[:, 0], d.y[:, 0], d.heading[:, 0],
                          d.length, d.width)
