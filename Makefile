@@ -27,8 +27,9 @@ demo: install
 test: install lint
 	$(PYTEST)
 
+# The quick loop: no end-to-end tests, and 30 examples per property instead of 200.
 test-fast: install
-	$(PYTEST) -m "not slow"
+	HYPOTHESIS_PROFILE=dev $(PYTEST) -m "not slow"
 
 # The layers of docs/architecture.md, as import-linter contracts (pyproject.toml): a violation fails.
 lint: install

@@ -160,6 +160,7 @@ def _corpus(tmp_path, plain):
     ]
 
 
+@pytest.mark.slow  # end to end
 def test_every_broken_input_is_one_located_line_and_leaves_outputs_alone(capsys, tmp_path, two_cars):
     out = tmp_path / "outputs"
     out.mkdir()

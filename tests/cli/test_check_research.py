@@ -234,6 +234,7 @@ def test_tracks_meta_columns_are_signals_constant_over_a_vehicle(capsys, highd, 
     assert code == (1 if (meta["numLaneChanges"] > 1).any() else 0)
 
 
+@pytest.mark.slow  # end to end
 def test_reports_follow_the_shipped_json_schema(capsys, highd, own, tmp_path):
     import jsonschema
 

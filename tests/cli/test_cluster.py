@@ -30,6 +30,7 @@ def report(capsys, *argv) -> dict:
     return doc
 
 
+@pytest.mark.slow  # end to end
 @pytest.mark.parametrize("threads", [1, 3])  # 3 threads and 2 recordings: each split by ego
 def test_a_local_cluster_gives_the_report_of_one_process(folder, capsys, threads):
     with distributed.LocalCluster(n_workers=1, threads_per_worker=threads, processes=False,

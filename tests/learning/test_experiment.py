@@ -155,6 +155,7 @@ def test_a_window_is_built_from_its_seed_alone_with_the_sign_ahead():
     assert [s.x for s in a.scenario.road.signs] == [a.sign_x]
 
 
+@pytest.mark.slow  # end to end
 def test_windows_of_recordings_hold_out_the_last_fifth_of_their_time():
     from stlkit.learning.experiment_set import from_recordings
     from stlkit.traffic.generator import GeneratorConfig, generate_recording

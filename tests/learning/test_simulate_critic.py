@@ -35,6 +35,7 @@ def recording(tmp_path):
     return path
 
 
+@pytest.mark.slow  # end to end
 def test_simulate_with_a_critic_writes_the_episode(capsys, run_dir, recording, tmp_path):
     out = tmp_path / "sim"
     code = main(["simulate", str(recording), "--critic", f"{run_dir}:0.5", "--out", str(out), "--seed", "1",

@@ -43,6 +43,7 @@ def test_the_ego_starts_in_the_replaced_vehicles_state_and_the_vehicle_leaves_th
     assert vid not in set(env.scenario.traffic.ids.tolist()) and env.ego_id != vid
 
 
+@pytest.mark.slow  # end to end
 def test_simulate_replace_writes_the_episode_of_the_replaced_vehicle(recording, tmp_path, capsys):
     path, vid, _ = recording
     out = tmp_path / "sim"

@@ -45,6 +45,7 @@ def test_a_tiny_run_writes_the_run_folder(traffic, tmp_path):
     assert cost.name == "value_R_I6" and cost.points.tolist() == [5, 10, 15, 20]
 
 
+@pytest.mark.slow  # end to end
 def test_resuming_an_interrupted_run_gives_the_metrics_of_an_uninterrupted_one(traffic, tmp_path, monkeypatch):
     whole = train(Args(steps=128, out=tmp_path / "whole", **SMALL), traffic, progress=False)
 
@@ -146,6 +147,7 @@ def test_bad_options_are_usage_errors(tmp_path):
         Args(scenarios=tmp_path / "nowhere")
 
 
+@pytest.mark.slow  # end to end
 def test_the_command_trains_on_a_folder_of_recordings(tmp_path, capsys):
     (tmp_path / "data").mkdir()
     write_recording(generate_recording(GeneratorConfig(duration=50.0, seed=2, density=15.0), 1),

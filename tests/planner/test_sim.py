@@ -180,6 +180,7 @@ def test_the_planner_can_see_a_constant_velocity_prediction_instead_of_the_recor
     assert result.termination in ("time_limit", "goal", "collision")
 
 
+@pytest.mark.slow  # end to end
 def test_stlkit_simulate_writes_the_episode_a_summary_and_a_picture(traffic, tmp_path, capsys):
     from stlkit.traffic.highd import write_recording
 

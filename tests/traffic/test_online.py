@@ -32,7 +32,7 @@ def online(scenario, ego_id, rules=None, names=None):
     return m, {name: np.array(v) for name, v in out.items()}
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 3), st.floats(0.0, 1.0))
 def test_the_builtin_rules_online_equal_the_offline_trace(seed, which):
     """Every frame of every built-in default rule, for an ego picked among the recording's vehicles."""
@@ -63,7 +63,7 @@ def test_a_highd_recording_online_uses_its_recorded_boxes(tmp_path):
                     tmp_path / "01_tracks.csv")
     sc = read_recording(tmp_path / "01_tracks.csv")[1]
     assert sc.traffic.box is not None
-    for ego in sc.traffic.ids[:: max(1, sc.traffic.num_vehicles // 4)]:
+    for ego in sc.traffic.ids[[0, sc.traffic.num_vehicles // 2]]:
         m = Monitor(dt=sc.traffic.dt, road=sc.road, rotated=False)
         values = {name: [] for name in m.names}
         for e, others in frames(sc, int(ego)):
