@@ -45,10 +45,6 @@ SLACK = 0.3  # [m/s²] how much harder than recorded the IDM may brake at a driv
 #: [m/s] below it nobody starts a lane change: the generator's traffic never crawls, and MOBIL would
 #: slide a crawling car sideways over its 3–5 s lane change
 CHANGE_SPEED = 5.0
-#: [m/s²] the acceleration a standing vehicle shows its followers. The generator's constant-acceleration
-#: heuristic is 0/0 (taken as 0, "no braking needed") for a leader that stands and does not accelerate,
-#: which its traffic never meets; any negative value gives the kinematic limit −v²/(2s) instead.
-STANDING_ACC = -0.01
 _U = np.linspace(0.0, 1.0, 1001)  # the lane change's normalised time, to invert its quintic
 _S = _U**3 * (10.0 - 15.0 * _U + 6.0 * _U**2)
 
@@ -98,7 +94,6 @@ class ReactiveTraffic:
         on = sim.on  # without those that left the road
         shown = np.flatnonzero(on.k != self.ego_row)
         k, a = on.k[shown], on.acc[shown].copy()  # (n,)
-        on.acc = np.where(on.v <= 0.0, np.minimum(on.acc, STANDING_ACC), on.acc)  # what followers see next step
         tau = np.arange(self.per) * self.dt  # (per,) [s] after s0
         x = before[k, 0][:, None] + before[k, 1][:, None] * tau + 0.5 * a[:, None] * tau**2  # (n, per)
         vx = before[k, 1][:, None] + a[:, None] * tau
@@ -168,7 +163,7 @@ class ReactiveTraffic:
         others = sim.on.take(sim.on.k != self.ego_row)
         x, y, vx, ax = (float(ego[c][s0]) for c in ("x", "y", "vx", "ax"))
         row = sim._arrive(np.array([self.ego_row]), np.array([x]), np.array([vx]), math.inf)
-        row.acc[:] = ax if vx > 0.0 else min(ax, STANDING_ACC)
+        row.acc[:] = ax
         _, half_y = extents(row.length, row.width, np.array([float(ego["heading"][s0])]))
         first, last = self.road.occupied_lanes(y - half_y, y + half_y)
         L = self.road.num_lanes

@@ -373,3 +373,12 @@ def test_written_derived_columns_match_the_trajectories(tmp_path):
     assert rec["duration"] == pytest.approx(tracks["frame"].max() / 25, abs=0.006)
     assert rec["totalDrivenTime"] == pytest.approx(meta["numFrames"].sum() / 25, abs=0.011)
     assert rec["totalDrivenDistance"] == pytest.approx(meta["traveledDistance"].sum(), abs=0.01 * len(meta))
+
+
+def test_behind_a_standing_leader_the_heuristic_brakes_to_a_stop_within_the_gap():
+    """The constant-acceleration heuristic at a leader that stands and does not accelerate is the
+    limit of v² a_l / (-2 s a_l): -v² / 2s, here -20² / (2 · 50) = -4 m/s² (it read 0/0 as 0 before)."""
+    from stlkit.traffic.generator.idm import _constant_acceleration_heuristic as cah
+
+    v, s = np.array([20.0, 20.0]), np.array([50.0, 50.0])
+    np.testing.assert_allclose(cah(v, s, dv=v, a_l=np.array([0.0, -1e-6])), [-4.0, -4.0], rtol=1e-5)

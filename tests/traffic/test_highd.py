@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from stlkit.errors import DataError, StlError
@@ -254,7 +254,9 @@ def test_lay_out_puts_direction_1_on_top():
 def reference_neighbours(tracks: pd.DataFrame, direction: int) -> pd.DataFrame:
     sx = 1 if direction == 2 else -1
     s = sx * (tracks.x + tracks.width / 2)
-    front, rear = s + tracks.width / 2, s - tracks.width / 2
+    # Bumpers in whole millimetres: the files hold 0.01 m, and touching boxes must compare equal
+    # (in floats 5.38 + 4.0 may exceed 9.38 by 1e-15).
+    front, rear = ((s + tracks.width / 2) * 1000).round(), ((s - tracks.width / 2) * 1000).round()
     out = []
     for i in range(len(tracks)):
         same_frame = tracks.frame == tracks.frame.iat[i]
@@ -289,6 +291,7 @@ def lanes_of_cars(draw):
 
 
 @given(lanes_of_cars())
+@example(([(1, 2.0, 4.0, 15.0), (1, 11.375, 12.0, 15.0), (2, 3.375, 4.0, 15.0)], 2))  # touching bumpers
 def test_neighbours_match_the_reference(case):
     cars, direction = case
     if not cars:

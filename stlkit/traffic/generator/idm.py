@@ -52,6 +52,9 @@ def _constant_acceleration_heuristic(v: np.ndarray, s: np.ndarray, dv: np.ndarra
     at a_l [m/s²], assuming the leader's speed v − dv stays ≥ 0."""
     v_l = v - dv
     stops_first = v_l * dv <= -2.0 * s * a_l  # the leader would stop before the gap closes
-    a_stop = v**2 * a_l / np.maximum(v_l**2 - 2.0 * s * a_l, 1e-9)
+    denominator = v_l**2 - 2.0 * s * a_l
+    # A leader that stands and does not accelerate is the limit a_l -> 0 of v² a_l / (-2 s a_l):
+    # braking to a stop within the gap, -v² / 2s (0/0 otherwise, which read as "no need to brake").
+    a_stop = np.where(denominator > 1e-9, v**2 * a_l / np.maximum(denominator, 1e-9), -(v**2) / (2.0 * s))
     a_run = a_l - np.maximum(dv, 0.0) ** 2 / (2.0 * s)
     return np.where(stops_first, a_stop, a_run)
