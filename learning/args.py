@@ -20,6 +20,8 @@ def opt(default, help: str):
 @dataclass
 class Args:
     rule: str = opt("R_I6", 'the rule whose robustness is the reward (R_G1, R_I6, R_I2, or any rule of the rule files)')
+    target: str = opt("robustness", "what the critic learns: 'robustness' (the rule's robustness and the progression) "
+                                    "or 'violation' (the rule's violation alone, max(0, -rho))")
     steps: int = opt(20000, 'environment steps of 0.1 s to train for, rounded up to whole rollouts')
     out: Path = opt(Path("runs/critic"), 'the run folder')
     seed: int = opt(0, "seed of the critic's initial weights, the generated traffic, the episodes and the minibatches")
@@ -56,7 +58,8 @@ class Args:
                   ("max_grad_norm", self.max_grad_norm > 0, "positive"),
                   ("value_weight", self.value_weight >= 0, "non-negative"),
                   ("value_scale", self.value_scale > 0, "positive"), ("level", self.level in (0, 1, 2, 3), "0-3"),
-                  ("time_limit", self.time_limit > 0, "positive")]
+                  ("time_limit", self.time_limit > 0, "positive"),
+                  ("target", self.target in ("robustness", "violation"), "'robustness' or 'violation'")]
         for name, ok, what in checks:
             if not ok:
                 raise UsageError(f"--{name.replace('_', '-')} must be {what}, got {getattr(self, name)!r}")

@@ -58,6 +58,23 @@ def progress_reward(info: dict, goal_x: float, *, reference_distance: float = RE
     return PROGRESS_WEIGHT * ((1.0 - rate_share) * extent + rate_share * rate)
 
 
-def step_rewards(info: dict, rule: str, goal_x: float) -> np.ndarray:
+def violation_reward(info: dict, rule: str) -> np.ndarray:
+    """-10 · max(0, -ρ) at each executed step, (n,): only a violation is paid, by how much the rule
+    is broken. Its value is the expected discounted future violation (≤ 0): it does not pay for
+    slowness or for distance from a sign (where the rule holds, ρ > 0 pays nothing, however large),
+    and the episode's end pays nothing either, so ending it is no reason to stop."""
+    return -np.maximum(0.0, -robustness_reward(info, rule))
+
+
+#: The critic targets a training phase may learn: "robustness", the rule's robustness plus the
+#: progression (the paper's); "violation", the rule's violation alone (docs/learning.md compares them).
+TARGETS = ("robustness", "violation")
+
+
+def step_rewards(info: dict, rule: str, goal_x: float, target: str = "robustness") -> np.ndarray:
     """The reward of each executed step of a training phase for `rule`, (n,)."""
+    if target == "violation":
+        return violation_reward(info, rule)
+    if target != "robustness":
+        raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {target!r}")
     return robustness_reward(info, rule) + progress_reward(info, goal_x)

@@ -206,7 +206,7 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     """
     run = args.out
     config = run_config(args, scenarios)
-    reward = reward or (lambda info, goal_x: step_rewards(info, args.rule, goal_x))
+    reward = reward or (lambda info, goal_x: step_rewards(info, args.rule, goal_x, args.target))
 
     # Seeding: the critic's weights from torch's generator; every other draw (episodes, minibatches)
     # from one NumPy generator, whose state every checkpoint keeps.

@@ -22,6 +22,8 @@ def add_arguments(p) -> None:
     p.add_argument("--horizon", type=float, default=2.0, metavar="SEC",
                    help=f"the baseline's planning horizon H [s], a multiple of 0.1 in [{HORIZON[0]:g}, "
                         f"{HORIZON[1]:g}] (default 2)")
+    p.add_argument("--critics", metavar="DIR", help="measure these critics instead of the shipped ones: a folder "
+                   "with the `stlkit train` run folders R_I2, R_I6 and R_G1")
     p.add_argument("--out", metavar="DIR", default="out/foresight", help="output folder (default: out/foresight)")
 
 
@@ -50,21 +52,28 @@ def run(args) -> int:
     from stlkit.learning.experiment import SHIPPED, _plain, load_critics
     from stlkit.traffic.files import write_text
 
-    folders = {rule: SHIPPED / rule for rule in ("R_I2", "R_I6", "R_G1")}
+    home = Path(args.critics) if args.critics else SHIPPED
+    folders = {rule: home / rule for rule in ("R_I2", "R_I6", "R_G1")}
     if not all((f / "critic.pt").exists() for f in folders.values()):
+        if args.critics:
+            raise UsageError(f"--critics {home}: expected the run folders R_I2, R_I6 and R_G1 of `stlkit train`, "
+                             "each with its critic.pt")
         raise UsageError(f"no critics are shipped in {SHIPPED}; run `stlkit experiment --out DIR --ship` first")
-    meta = json.loads((SHIPPED / "experiment.json").read_text())
+    # The shipped critics trained on the experiment's windows, which the held-out windows must avoid;
+    # critics of `stlkit train` drove in traffic of their own.
+    meta = json.loads((SHIPPED / "experiment.json").read_text()) if not args.critics else {}
     critics = {rule: cost.critic for rule, cost in load_critics(folders).items()}
     start = time.perf_counter()
     config = foresight.ForesightConfig(episodes=args.episodes, seed=args.seed, horizon=round(h * 10) / 10)
-    result = foresight.run(config, critics, foresight.training_seeds(meta), log=lambda line: print(line, flush=True))
+    trained = foresight.training_seeds(meta) if meta else set()
+    result = foresight.run(config, critics, trained, log=lambda line: print(line, flush=True))
     wall = time.perf_counter() - start
 
     command = " ".join(shlex.quote(a) for a in ["stlkit", "foresight", *sys.argv[1:]])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     origin = {k: meta.get(k) for k in ("scenarios", "steps", "seed", "highd", "critic_weight")}
-    report = {"command": command, "argv": sys.argv, "critics": {"folder": str(SHIPPED), "experiment": origin},
+    report = {"command": command, "argv": sys.argv, "critics": {"folder": str(home), "experiment": origin},
               **result.to_json(), "wall_s": wall}
     write_text(out / "foresight.json", json.dumps(_plain(report), indent=1) + "\n")
 

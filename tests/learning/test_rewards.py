@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stlkit.learning.rewards import progress_reward, robustness_reward, step_rewards
+from stlkit.learning.rewards import progress_reward, robustness_reward, step_rewards, violation_reward
 
 
 def info(x, vx, rho=None):
@@ -45,6 +45,15 @@ def test_step_rewards_are_the_sum():
     i = info([100.0, 101.5], [15.0, 15.0], rho=[0.2, -0.1])
     np.testing.assert_allclose(step_rewards(i, "R_I6", 300.0),
                                robustness_reward(i, "R_I6") + progress_reward(i, 300.0))
+
+
+def test_the_violation_target_pays_only_a_violation_whatever_the_speed_or_place():
+    # rho 0.5 (held, far from the sign or slow) pays nothing; -0.2 pays -2; -3 is clipped to -10.
+    i = info([0.0, 200.0, 299.0, 300.0], [0.0, 30.0, 10.0, 30.0], rho=[0.5, -0.2, -3.0, 0.0])
+    np.testing.assert_allclose(violation_reward(i, "R_I6"), [0.0, -2.0, -10.0, 0.0])
+    np.testing.assert_allclose(step_rewards(i, "R_I6", 300.0, target="violation"), [0.0, -2.0, -10.0, 0.0])
+    with pytest.raises(ValueError, match="target must be one of robustness, violation"):
+        step_rewards(i, "R_I6", 300.0, target="speed")
 
 
 @given(start=st.floats(150.0, 350.0), speed=st.floats(5.0, 40.0))
