@@ -54,7 +54,7 @@ from stlkit.traffic.training import TrainingScenario
 
 WINDOW = 5.0  # [s] the event window's length, after the horizon
 TRUCK_ZONES = (30.0, 45.0, 60.0, 80.0, 100.0, 130.0, 160.0, 200.0)  # [m] truck-and-sign: the zone this far ahead
-#: The targets of issue 13: the critic's AUC at least this, per rule.
+#: The targets of foresight: the critic's AUC at least this, per rule.
 TARGETS = {"R_I6": 0.85, "R_G1": 0.75}
 
 
