@@ -105,8 +105,8 @@ def _add_road(cr, scenario, place, turn: int, new_id) -> None:
     cuts = sorted({float(sg.x) for sg in road.signs if road.x_min < sg.x < road.x_max})
     xs = [road.x_min, *cuts, road.x_max]  # (J + 1,) segment ends
     types = scenario.source.get("commonroad", {}).get("lane_types")
-    if not (isinstance(types, list) and len(types) == road.num_lanes):
-        types = [["mainCarriageWay"]] * road.num_lanes
+    if not (isinstance(types, list) and len(types) == road.num_lanes):  # the road's own kinds of lane, else main
+        types = [[t] for t in road.lane_types] if road.lane_types else [["mainCarriageWay"]] * road.num_lanes
     known = {t.value: t for t in LaneletType}
     grid = [[new_id() for _ in range(len(xs) - 1)] for _ in range(road.num_lanes)]  # lanelet id of lane i, piece j
     for i in range(road.num_lanes):

@@ -108,3 +108,14 @@ def test_the_plain_sidecar_carries_lane_types(tmp_path):
 def test_a_commonroad_lane_is_a_ramp_or_shoulder_where_any_of_its_lanelets_is_one():
     assert lane_types([("accessRamp", "mainCarriageWay"), ("mainCarriageWay",), (), ("shoulder",)]) == \
         ("accessRamp", "mainCarriageWay", "mainCarriageWay", "shoulder")
+
+
+def test_lane_types_travel_through_commonroad(tmp_path):
+    pytest.importorskip("commonroad")
+    from stlkit.traffic.commonroad import read_commonroad, write_commonroad
+
+    sc = with_ramp(entering(np.full(T, 8.75)))
+    sc = Scenario(sc.road, sc.traffic, {"direction": 1})
+    write_commonroad([sc], tmp_path / "ramp.xml")
+    (back,) = read_commonroad(tmp_path / "ramp.xml")
+    assert back.road.lane_types == RAMP
