@@ -132,6 +132,9 @@ class LazySignals(Mapping):
             hit = self._done[name] = np.asarray(self.makers[name](), dtype=float)
         return hit
 
+    def __contains__(self, name: object) -> bool:  # without computing the signal
+        return name in self.makers
+
     def __iter__(self) -> Iterator[str]:
         return iter(self.makers)
 
