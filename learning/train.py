@@ -83,8 +83,8 @@ def read_traffic(folder: Path) -> list:
 def executed_states(env: ReplayEnv, info: dict) -> StateBatch:
     """The states of the samples a step executed, (n,): the ego there, among the others at those samples."""
     frames = np.asarray(info["frame"])  # (n,) episode samples
-    traffic, t0, t1 = env.scenario.traffic, int(frames[0]), int(frames[-1]) + 1
-    others = traffic.window(t0, t1, np.flatnonzero((traffic.start < t1) & (traffic.end > t0)))  # (N, n)
+    t0, t1 = int(frames[0]), int(frames[-1]) + 1
+    others = env.others(t0, t1)  # (N, n) as they drove: recorded, or simulated when the traffic reacts
     e = info["ego"]
     return StateBatch.from_dense(env.scenario.road, others, frames - t0, x=e["x"], y=e["y"], vx=e["vx"], vy=e["vy"],
                                  ax=e["ax"], yaw_rate=e["yaw_rate"], heading=e["heading"], goal_x=env.setup.goal_x,
