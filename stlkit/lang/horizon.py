@@ -18,57 +18,44 @@ from stlkit.lang.semantics import Names
 __all__ = ["past_reach", "future_reach", "shares_history"]
 
 
+#: The temporal operators that look one way, by kind: windows, the binary one, the one-sample step.
+_PAST = ((s.Historically, s.Once), s.Since, s.Previous)
+_FUTURE = ((s.Always, s.Eventually), s.Until, s.Next)
+
+
 def past_reach(f: s.Formula, dt: float, names: Names) -> float:
     """How many samples before t the robustness of `f` at t depends on; math.inf when unbounded."""
-    env = Env(names, float(dt), {})  # the compiler's own conversion of bounds into samples
-
-    def reach(node) -> float:
-        match node:
-            case s.Historically() | s.Once():
-                hi = samples(node, node.hi, env)
-                return math.inf if hi is None else hi + reach(node.child)
-            case s.Since():
-                hi = samples(node, node.hi, env)
-                return math.inf if hi is None else hi + max(reach(node.left), reach(node.right))
-            case s.Previous():
-                return 1 + reach(node.child)
-            case s.Always() | s.Eventually():
-                return max(0.0, reach(node.child) - samples(node, node.lo, env))
-            case s.Until():
-                return max(reach(node.left), max(0.0, reach(node.right) - samples(node, node.lo, env)))
-            case s.Next():
-                return max(0.0, reach(node.child) - 1)
-            case s.Call() if node.name in names.defs:
-                return reach(names.defs[node.name].body)
-            case s.Not() | s.Forall() | s.Exists():
-                return reach(node.child if isinstance(node, s.Not) else node.body)
-            case s.And() | s.Or() | s.Implies() | s.Iff():
-                return max(reach(node.left), reach(node.right))
-        return 0.0
-
-    return reach(f)
+    return _reach(f, dt, names, _PAST, _FUTURE)
 
 
 def future_reach(f: s.Formula, dt: float, names: Names) -> float:
     """How many samples after t the robustness of `f` at t depends on; math.inf when unbounded."""
-    env = Env(names, float(dt), {})
+    return _reach(f, dt, names, _FUTURE, _PAST)
+
+
+def _reach(f: s.Formula, dt: float, names: Names, ahead: tuple, behind: tuple) -> float:
+    """The reach of `f` in the direction of the operators `ahead`: they add their window to it, the
+    operators `behind` move their operand's reach back towards t by their window's near end."""
+    env = Env(names, float(dt), {})  # the compiler's own conversion of bounds into samples
+    windows, binary, step = ahead
+    back_windows, back_binary, back_step = behind
 
     def reach(node) -> float:
+        if isinstance(node, windows):
+            hi = samples(node, node.hi, env)
+            return math.inf if hi is None else hi + reach(node.child)
+        if isinstance(node, binary):
+            hi = samples(node, node.hi, env)
+            return math.inf if hi is None else hi + max(reach(node.left), reach(node.right))
+        if isinstance(node, step):
+            return 1 + reach(node.child)
+        if isinstance(node, back_windows):
+            return max(0.0, reach(node.child) - samples(node, node.lo, env))
+        if isinstance(node, back_binary):
+            return max(reach(node.left), max(0.0, reach(node.right) - samples(node, node.lo, env)))
+        if isinstance(node, back_step):
+            return max(0.0, reach(node.child) - 1)
         match node:
-            case s.Always() | s.Eventually():
-                hi = samples(node, node.hi, env)
-                return math.inf if hi is None else hi + reach(node.child)
-            case s.Until():
-                hi = samples(node, node.hi, env)
-                return math.inf if hi is None else hi + max(reach(node.left), reach(node.right))
-            case s.Next():
-                return 1 + reach(node.child)
-            case s.Historically() | s.Once():
-                return max(0.0, reach(node.child) - samples(node, node.lo, env))
-            case s.Since():
-                return max(reach(node.left), max(0.0, reach(node.right) - samples(node, node.lo, env)))
-            case s.Previous():
-                return max(0.0, reach(node.child) - 1)
             case s.Call() if node.name in names.defs:
                 return reach(names.defs[node.name].body)
             case s.Not() | s.Forall() | s.Exists():
