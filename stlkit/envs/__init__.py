@@ -38,30 +38,15 @@ def register() -> None:
 register()
 
 
+#: The public classes and functions, each loaded from its module on first use: highway-env and the
+#: planner are imported only when needed.
+_LAZY = {"RuleMonitor": "rule_monitor", "export_episode": "export", "ReplayGym": "replay",
+         "RulebookReward": "rulebook_reward", "WindowRules": "window_rules", "to_graph": "graph_info"}
+
+
 def __getattr__(name: str):
-    """The classes, loaded on first use: highway-env and the planner are imported only when needed."""
-    if name == "RuleMonitor":
-        from stlkit.envs.rule_monitor import RuleMonitor
+    if name not in _LAZY:
+        raise AttributeError(f"module 'stlkit.envs' has no attribute {name!r}")
+    import importlib
 
-        return RuleMonitor
-    if name == "export_episode":
-        from stlkit.envs.export import export_episode
-
-        return export_episode
-    if name == "ReplayGym":
-        from stlkit.envs.replay import ReplayGym
-
-        return ReplayGym
-    if name == "RulebookReward":
-        from stlkit.envs.rulebook_reward import RulebookReward
-
-        return RulebookReward
-    if name == "WindowRules":
-        from stlkit.envs.window_rules import WindowRules
-
-        return WindowRules
-    if name == "to_graph":
-        from stlkit.envs.graph_info import to_graph
-
-        return to_graph
-    raise AttributeError(f"module 'stlkit.envs' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"stlkit.envs.{_LAZY[name]}"), name)

@@ -194,7 +194,11 @@ def _vehicles(others: Mapping[str, np.ndarray] | None) -> tuple[np.ndarray, np.n
         raise UsageError("the other vehicles of a frame must have distinct ids")
     values = np.empty((len(FRAME_FIELDS), len(ids)))
     for i, name in enumerate(FRAME_FIELDS):  # a loop over the fields, each filled for all vehicles
-        values[i] = others[name] if name in others else _field(others, name, "the other vehicles")
+        field = np.asarray(others[name] if name in others else _field(others, name, "the other vehicles"), float)
+        if field.shape not in ((), ids.shape):
+            raise UsageError(f"the other vehicles' {name!r} has shape {field.shape}; expected one value per id "
+                             f"({len(ids)})")
+        values[i] = field
     return ids, values
 
 

@@ -126,6 +126,8 @@ def test_a_frame_without_a_field_is_refused():
     ego = {"x": 0.0, "y": 1.0, "vx": 30.0, "vy": 0.0, "length": 4.5, "width": 1.8}
     with pytest.raises(UsageError, match="the other vehicles lack 'id'"):
         m.step(ego, {k: np.array([v]) for k, v in ego.items()})
+    with pytest.raises(UsageError, match=r"the other vehicles' 'x' has shape \(3,\); expected one value per id \(2\)"):
+        m.step(ego, {"id": np.array([3, 4]), **{k: np.array([v, v]) for k, v in ego.items()}, "x": np.zeros(3)})
     with pytest.raises(UsageError, match="distinct ids"):
         m.step(ego, {"id": np.array([3, 3]), **{k: np.array([v, v]) for k, v in ego.items()}})
 
