@@ -116,3 +116,11 @@ def test_a_folder_is_checked_as_a_whole(capsys, recording, tmp_path):
     code, out, _ = run(capsys, "check", tmp_path, "--format", "json", "--rule", "R_G1", "--jobs", "2")
     doc = json.loads(out)
     assert code == 1 and len(doc["results"]) == 3 and doc["source"].endswith("scene.csv")
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "one"])
+def test_a_direction_is_a_positive_number(capsys, recording, value):
+    with pytest.raises(SystemExit) as info:
+        run(capsys, "check", recording, "--direction", value)
+    assert info.value.code == 2
+    assert f"--direction: expected a direction number 1, 2, ..., got '{value}'" in capsys.readouterr().err
