@@ -83,6 +83,22 @@ class LaneCentreOffset:
 
 
 @dataclass(frozen=True)
+class KeepRight:
+    """∫ max(0, d − centre of the rightmost lane) dt [m·s]: the German keep-right rule as a cost.
+
+    Not a standard term by default (weight 0); the keep-right baseline gives it a weight, so that
+    the ego leaves the rightmost lane only when a slower vehicle holds it up and comes back after.
+    """
+
+    right_centre: float  # [m] the rightmost lane's centre line
+    weight: float = 1.0
+    name: str = "keep_right"
+
+    def __call__(self, c: Candidates) -> np.ndarray:
+        return _integral(np.maximum(c.d - self.right_centre, 0.0), c)
+
+
+@dataclass(frozen=True)
 class Heading:
     """∫ θ² dt [rad²·s], the heading relative to the (straight) road."""
 
@@ -126,7 +142,9 @@ def value_term(value: Callable[[Candidates], np.ndarray], weight: float, name: s
 #: + 0.01·316 (jerk) + 10·0.02 (heading at 25 m/s) ≈ 18, as much as driving 3 m/s below the
 #: desired speed for the whole horizon, so the ego changes lanes when a slower vehicle holds it up.
 #: Ending 0.5 m off a centre line costs 5·0.25 = 1.25, more than the ≈0.3 of steering back to it.
-DEFAULT_WEIGHTS = {"acceleration": 0.5, "jerk": 0.01, "speed": 1.0, "lane_offset": 5.0, "heading": 10.0, "progress": 0.1}
+#: keep_right is 0: the term is left out unless a planner gives it a weight (the keep-right baseline).
+DEFAULT_WEIGHTS = {"acceleration": 0.5, "jerk": 0.01, "speed": 1.0, "lane_offset": 5.0, "heading": 10.0, "progress": 0.1,
+                   "keep_right": 0.0}
 
 
 def standard_terms(road: Road, desired_speed: float, goal: float | None = None,
@@ -140,6 +158,8 @@ def standard_terms(road: Road, desired_speed: float, goal: float | None = None,
                              LaneCentreOffset(road.centres, w["lane_offset"]), Heading(w["heading"])]
     if goal is not None:
         terms.append(GoalProgress(goal, w["progress"]))
+    if w["keep_right"]:
+        terms.append(KeepRight(float(road.centres[0]), w["keep_right"]))
     return terms
 
 

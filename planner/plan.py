@@ -208,3 +208,25 @@ def baseline(config: PlannerConfig = PlannerConfig(), desired_speed: float = 30.
     """The baseline: the standard terms and the immediate rule cost of the rule book's rules, no critic."""
     rules = RuleCost.compile(config.dt, weights=rule_weights, length=config.length, width=config.width)
     return Planner(config, desired_speed, rules=rules, rulebook_mode=rulebook_mode, **options)
+
+
+#: [s] the rule-book baseline's horizon: the strongest planner without a critic, a second longer
+#: than the paper's default 2 s.
+RULEBOOK_HORIZON = 3.0
+#: [s] the long-horizon oracle's: the rule-book planner that sees 8 s of the (replayed) future, which
+#: labels the situations a shorter horizon cannot handle.
+ORACLE_HORIZON = 8.0
+#: The keep-right baseline's weight of `keep_right` [1/(m·s)]: a lane to the left for the whole 2 s
+#: horizon costs 2·3.75·2 = 15, about one lane change, so the ego leaves the rightmost lane only
+#: when held up and comes back soon after.
+KEEP_RIGHT_WEIGHT = 2.0
+
+
+def rulebook_baseline(horizon: float = RULEBOOK_HORIZON, level: int = 1, **options) -> Planner:
+    """The baseline choosing by the rule book first, with a longer horizon (default 3 s)."""
+    return baseline(PlannerConfig(level=level, horizon=horizon), rulebook_mode=True, **options)
+
+
+def keep_right_baseline(level: int = 1, **options) -> Planner:
+    """The baseline with the keep-right cost: a planner that obeys the keep-right rule by habit."""
+    return baseline(PlannerConfig(level=level), weights={"keep_right": KEEP_RIGHT_WEIGHT}, **options)
