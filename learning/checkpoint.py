@@ -27,7 +27,7 @@ from stlkit.errors import DataError
 from stlkit.learning.critic import Critic
 from stlkit.learning.graph import EDGE_FEATURES, EGO_FEATURES, NODE_FEATURES
 
-FORMAT = 1  # bump whenever the content below changes meaning
+FORMAT = 2  # bump whenever the content below changes meaning (2: the sign is seen 250 m ahead)
 KIND = "stlkit-critic"
 KEYS = ("kind", "format", "features", "critic", "model", "optimizer", "step", "rng", "config", "digest")
 

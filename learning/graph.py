@@ -18,16 +18,17 @@ it relates.
 Features, in column order (normalisation applied as written):
 
 ======  ========================  =================================  ============================
-column  node feature (Nn, 4)      value                              normalisation
+column  node feature (Nn, 5)      value                              normalisation
 ======  ========================  =================================  ============================
 0       PosEgoFrameX              x of the vehicle in the ego frame  / 50 m
 1       PosEgoFrameY              y of the vehicle in the ego frame  / 50 m
 2       Velocity                  speed |v| [m/s]                    (v - 15) / 20
 3       Lane                      lane index of the centre's y       as is (-1 right of the road,
                                                                      L left of it)
+4       Length                    the vehicle's length [m]           / 10 m
 ======  ========================  =================================  ============================
 
-The ego is a node like the others: its own node vector is (0, 0, (|v| - 15)/20, lane), since it
+The ego is a node like the others: its own node vector is (0, 0, (|v| - 15)/20, lane, length / 10), since it
 sits at the origin of its own frame.
 
 ======  ========================  =================================  ============================
@@ -45,7 +46,7 @@ column  ego feature (B, 12)       value                              normalisati
 8       GoalDistLateral           goal y - y [m] (road frame)        sign(g) log(|g| + 1)
 9       GoalDistLongitudinal      goal x - x [m] (road frame)        sign(g) log(|g| + 1)
 10      Lane                      lane index of the ego's centre     as is
-11      NonOvertakingTSRelative   d [m], see below                   (d - 50) / 50
+11      NonOvertakingTSRelative   d [m], see below                   (d - 50) / 100
 ======  ========================  =================================  ============================
 
 The ego lane is the lane of its centre, clipped into the road when it is off it (the distances
@@ -56,13 +57,15 @@ left bound) / 12 m, about 1 in the rightmost of three lanes.
 NonOvertakingTSRelative d is the signed distance x_sign - x to the no-overtaking sign that
 governs the ego: while the ego is in a no-overtaking zone (the last sign at or behind it is a
 `no_overtaking` sign) it is that sign, so d <= 0, clipped at -100 m; otherwise (no sign behind,
-or a `no_overtaking_end` passed) it is the next `no_overtaking` sign ahead, d in (0, 100] when
-it lies within the 100 m sensor range, and d = 100 when there is none. Only a zone's end sign
+or a `no_overtaking_end` passed) it is the next `no_overtaking` sign ahead, d in (0, 250] when
+it lies within 250 m, and d = 250 when there is none. The sign is seen farther than the vehicles
+(100 m): a critic must tell a zone that lies beyond the planner's horizon and beyond the zone's
+own 50 m lead, or it foresees nothing the planner does not. Only a zone's end sign
 hands the feature on to the next sign; without the in-zone part the critic could not tell, once
 past the sign, that the zone still applies.
 
 ======  ========================  =================================  ============================
-column  edge feature (E, 6)       value, source j into target i      normalisation
+column  edge feature (E, 7)       value, source j into target i      normalisation
 ======  ========================  =================================  ============================
 0       RelativePosEgoX           x of p_j - p_i in the ego frame    / 50 m
 1       RelativePosEgoY           y of p_j - p_i in the ego frame    / 50 m
@@ -70,7 +73,13 @@ column  edge feature (E, 6)       value, source j into target i      normalisati
 3       RelativeVelocityEgoY      y of v_j - v_i in the ego frame    / 20 m/s
 4       LeftOf                    1 when j is beside i on its left   0/1
 5       SameLane                  1 when j and i share a lane        0/1
+6       Gap                       |x_j - x_i| - hx_i - hx_j [m]      / 50 m
 ======  ========================  =================================  ============================
+
+Length and Gap say what the centres do not: whether the ego is beside a vehicle or behind it. A
+22 m truck whose centre is 13 m ahead is beside the ego; a car there is 8 m ahead of its bumper.
+The gap is measured along the road between the two road-frame boxes (hx: half the box's length
+along x), negative while they overlap longitudinally.
 
 LeftOf and SameLane are the Boolean values of the traffic predicates `left_of(j, i)` and
 `in_same_lane(j, i)`, taken on the vehicles' road-frame bounding boxes (the box around the
@@ -88,17 +97,20 @@ import torch
 
 from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH, Dense, Road, rotated_extents
 
-NODE_FEATURES = ("PosEgoFrameX", "PosEgoFrameY", "Velocity", "Lane")
+NODE_FEATURES = ("PosEgoFrameX", "PosEgoFrameY", "Velocity", "Lane", "Length")
 EGO_FEATURES = ("Acceleration", "Velocity", "YawRate", "DistLeftBound", "DistRightBound",
                 "DistLeftRoadBound", "DistRightRoadBound", "HeadingError", "GoalDistLateral",
                 "GoalDistLongitudinal", "Lane", "NonOvertakingTSRelative")
 EDGE_FEATURES = ("RelativePosEgoX", "RelativePosEgoY", "RelativeVelocityEgoX", "RelativeVelocityEgoY",
-                 "LeftOf", "SameLane")
+                 "LeftOf", "SameLane", "Gap")
 
 SENSOR_RANGE = 100.0  # [m] vehicles farther from the ego's centre are not in the graph
 NEIGHBOUR_RADIUS = 50.0  # [m] an edge needs its two centres strictly closer than this
 NEIGHBOURS = 3  # edges into each node, from its nearest neighbours
-SIGN_RANGE = 100.0  # [m] how far ahead a no-overtaking sign is seen
+#: [m] how far ahead a no-overtaking sign is seen: far enough that the value can tell a zone well
+#: beyond the planner's horizon (a sign is posted to be read from afar, and a map knows it anyway).
+SIGN_RANGE = 250.0
+ZONE_DEPTH = 100.0  # [m] inside a zone, the distance past its sign is clipped here
 
 
 @dataclass(frozen=True)
@@ -177,9 +189,9 @@ class Graph:
     the target: messages flow from row 0 to row 1. Edges come in no particular order.
     """
 
-    x: torch.Tensor  # (Nn, 4) node features, NODE_FEATURES
+    x: torch.Tensor  # (Nn, 5) node features, NODE_FEATURES
     edge_index: torch.Tensor  # (2, E) int64, source -> target
-    edge_attr: torch.Tensor  # (E, 6) edge features, EDGE_FEATURES
+    edge_attr: torch.Tensor  # (E, 7) edge features, EDGE_FEATURES
     batch: torch.Tensor  # (Nn,) int64 graph of each node
     ego_index: torch.Tensor  # (B,) int64 node of each graph's ego
     ego_attr: torch.Tensor  # (B, 12) ego features, EGO_FEATURES
@@ -229,7 +241,7 @@ def _signed_log(g: np.ndarray) -> np.ndarray:
 
 
 def no_overtaking_distance(road: Road, x: np.ndarray) -> np.ndarray:
-    """NonOvertakingTSRelative before normalisation, d [m] in [-100, 100], for ego positions x (B,).
+    """NonOvertakingTSRelative before normalisation, d [m] in [-100, 250], for ego positions x (B,).
 
     See the module docstring: d <= 0 inside a no-overtaking zone, the distance to the next
     no-overtaking sign ahead within range otherwise, and 100 when there is none.
@@ -244,7 +256,7 @@ def no_overtaking_distance(road: Road, x: np.ndarray) -> np.ndarray:
     inside = (sx[last] <= x) & zone[last]
     ahead = np.append(sx[zone], np.inf)  # the zones' signs, then none
     gap = ahead[np.minimum(np.searchsorted(ahead, x, side="right"), len(ahead) - 1)] - x  # to the next one
-    return np.where(inside, np.maximum(sx[last] - x, -SIGN_RANGE), np.minimum(gap, SIGN_RANGE))
+    return np.where(inside, np.maximum(sx[last] - x, -ZONE_DEPTH), np.minimum(gap, SIGN_RANGE))
 
 
 def ego_features(s: StateBatch) -> np.ndarray:
@@ -266,7 +278,7 @@ def ego_features(s: StateBatch) -> np.ndarray:
             _signed_log(s.goal_y - s.y),
             _signed_log(s.goal_x - s.x),
             lane.astype(float),
-            (no_overtaking_distance(road, s.x) - 50.0) / 50.0]
+            (no_overtaking_distance(road, s.x) - 50.0) / 100.0]
     return np.stack(cols, axis=1)
 
 
@@ -364,8 +376,9 @@ def build_graph(s: StateBatch, hops: int | None = None) -> Graph:
                       c * vx + sn * vy, -sn * vx + c * vy,  # [m/s] ego-frame velocity
                       dx, py, hx, hy, first, last]).astype(np.float32)  # (10, B, K)
     table[:2, :, 0] = 0.0  # the ego at its own origin (also when its inputs are NaN)
+    length = cat(s.ego_length, s.other_length)  # (B, K) [m]
     x = np.stack([table[0][node] / 50.0, table[1][node] / 50.0, (speed[node] - 15.0) / 20.0,
-                  s.road.lane_of(py[node])], axis=1)  # (Nn, 4)
+                  s.road.lane_of(py[node]), length[node] / 10.0], axis=1)  # (Nn, 5)
 
     # Edge features: source j relative to target i. Rotation is linear, so the ego-frame offset
     # is the difference of the two ego-frame positions.
@@ -374,7 +387,9 @@ def build_graph(s: StateBatch, hops: int | None = None) -> Graph:
     beside = np.abs(tj[4] - ti[4]) <= ti[6] + tj[6]  # front(i) >= rear(j) and front(j) >= rear(i)
     left_of = beside & (tj[5] - ti[5] >= ti[7] + tj[7])  # and right(j) >= left(i)
     same_lane = np.maximum(ti[8], tj[8]) <= np.minimum(ti[9], tj[9])  # a lane in common
-    edge = np.concatenate([(tj[:4] - ti[:4]) * scale, left_of[None], same_lane[None]], dtype=np.float32).T  # (E, 6)
+    gap = (np.abs(tj[4] - ti[4]) - ti[6] - tj[6]) / 50.0  # bumper to bumper along the road, < 0 when beside
+    edge = np.concatenate([(tj[:4] - ti[:4]) * scale, left_of[None], same_lane[None], gap[None]],
+                          dtype=np.float32).T  # (E, 7)
 
     node_id = np.cumsum(node.ravel()) - 1  # (B*K,) node of each slot that is one
     size = node.sum(axis=1)  # (B,) nodes per graph

@@ -19,13 +19,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from stlkit.lang.registry import Trace
+from stlkit.learning.graph import SIGN_RANGE as SIGHT  # [m] how far ahead the critic's state sees a sign
 from stlkit.planner.rules_cost import RuleCost, ego_signals
 from stlkit.traffic.traces import dense_signals
 from stlkit.traffic.world import Dense, Road
 
 GOAL_AHEAD = 200.0  # [m] the ego's goal ahead of every cell, in the middle of the 150–350 m of training
 FALL = 0.1  # share of the left lane's drop that counts as the start of the fall
-SIGHT = 100.0  # [m] how far ahead the critic's state sees a no-overtaking sign
 
 
 @dataclass(frozen=True)

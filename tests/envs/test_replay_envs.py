@@ -101,7 +101,7 @@ def test_info_carries_each_rules_robustness_scores_reward_and_the_graph(recordin
     assert info["cost"] == pytest.approx(-info["rule_reward"])
     assert r == pytest.approx(np.clip(info["ego"]["vx"].mean() / 30, 0, 1) + info["rule_reward"])
     g = to_graph(info["graph"])
-    assert g.num_graphs == 1 and g.ego_attr.shape == (1, 12) and g.x.shape[1] == 4
+    assert g.num_graphs == 1 and g.ego_attr.shape == (1, 12) and g.x.shape[1] == 5
 
 
 def test_the_planner_stays_the_safety_layer_whatever_the_agent_asks(recording):

@@ -121,7 +121,7 @@ def test_a_pickled_object_is_refused_without_running_it(tmp_path):
 
 
 @pytest.mark.parametrize("changes, message", [
-    ({"format": 0}, "format version 0, this stlkit reads version 1"),
+    ({"format": 0}, "format version 0, this stlkit reads version 2"),
     ({"optimizer": None}, "lacks optimizer"),
     ({"features": {"node": ["PosEgoFrameX"], "edge": [], "ego": []}}, "made for the features"),
 ])

@@ -28,7 +28,7 @@ def test_layer_matches_its_formula_node_by_node():
     g = build_graph(traffic(np.random.default_rng(0), 3, 6))
     keep = g.edge_index[1] != 1  # node 1 loses its neighbours
     ei, ea = g.edge_index[:, keep], g.edge_attr[keep]
-    for conv, h in [(MaxConv(4, 6, 80), g.x), (MaxConv(80, 6, 80), torch.randn(g.num_nodes, 80))]:
+    for conv, h in [(MaxConv(5, 7, 80), g.x), (MaxConv(80, 7, 80), torch.randn(g.num_nodes, 80))]:
         with torch.no_grad():
             fast = conv(h, h, ei[0], ei[1], ea)
             torch.testing.assert_close(fast, reference_conv(conv, h, ei, ea), atol=1e-5, rtol=1e-5)
@@ -59,7 +59,7 @@ def test_layers_are_registered_as_parameters():
     names = {n.split(".")[0] + "." + n.split(".")[1] for n, _ in critic.named_parameters() if n.startswith("convs")}
     assert names == {"convs.0", "convs.1", "convs.2"}
     conv_params = sum(p.numel() for p in critic.convs.parameters())
-    assert conv_params == (14 * 80 + 80 + 4 * 80 + 80) + 2 * (166 * 80 + 80 + 80 * 80 + 80)
+    assert conv_params == (17 * 80 + 80 + 5 * 80 + 80) + 2 * (167 * 80 + 80 + 80 * 80 + 80)
 
 
 def test_every_parameter_receives_a_gradient():

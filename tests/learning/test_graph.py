@@ -56,18 +56,20 @@ def test_feature_names_name_the_columns_of_the_graph():
     assert e[1, 0][edge["RelativePosEgoX"]] == pytest.approx(30 / 50)
     assert g.x[1, node["PosEgoFrameX"]].item() == pytest.approx(30 / 50) and g.x[0, node["Lane"]].item() == 1
     assert g.ego_attr[0, ego["Velocity"]].item() == pytest.approx((20 - 15) / 20)
-    assert g.ego_attr[0, ego["NonOvertakingTSRelative"]].item() == pytest.approx((60 - 50) / 50)
+    assert g.ego_attr[0, ego["NonOvertakingTSRelative"]].item() == pytest.approx((60 - 50) / 100)
+    assert g.x[0, node["Length"]].item() == pytest.approx(0.4508) and e[1, 0][edge["Gap"]] == pytest.approx(
+        (30 - 2.254 - 2.25) / 50)
 
 
 def test_nodes_of_the_hand_built_scene():
     g = build_graph(scene())
     # Nodes: the ego, A, B, C, F (D is 120 m away, the last slot empty), each as
-    # (x / 50, y / 50, (|v| - 15) / 20, lane) in the ego frame.
-    expected = [[0.0, 0.0, 0.25, 1],  # ego
-                [30 / 50, 0.0, 0.0, 1],  # A
-                [2 / 50, 3.75 / 50, 0.5, 2],  # B
-                [-30 / 50, -3.75 / 50, 0.35, 0],  # C
-                [15 / 50, -3.75 / 50, 0.15, 0]]  # F
+    # (x / 50, y / 50, (|v| - 15) / 20, lane, length / 10) in the ego frame.
+    expected = [[0.0, 0.0, 0.25, 1, 0.4508],  # ego
+                [30 / 50, 0.0, 0.0, 1, 0.45],  # A
+                [2 / 50, 3.75 / 50, 0.5, 2, 0.45],  # B
+                [-30 / 50, -3.75 / 50, 0.35, 0, 0.45],  # C
+                [15 / 50, -3.75 / 50, 0.15, 0, 0.45]]  # F
     np.testing.assert_allclose(g.x.numpy(), expected, atol=1e-6)
     assert g.batch.tolist() == [0] * 5 and g.ego_index.tolist() == [0]
 
@@ -82,7 +84,7 @@ def test_ego_features_of_the_hand_built_scene():
                 0.0,  # HeadingError
                 -math.log(3.75 + 1), math.log(150 + 1),  # goal 3.75 m to the right, 150 m ahead
                 1,  # Lane
-                (60 - 50) / 50]  # the no-overtaking sign 60 m ahead
+                (60 - 50) / 100]  # the no-overtaking sign 60 m ahead
     np.testing.assert_allclose(g.ego_attr.numpy()[0], expected, atol=1e-6)
 
 
@@ -95,13 +97,15 @@ def test_edges_of_the_hand_built_scene():
     want = {ego: {B, F, A}, A: {F, B, ego}, B: {ego, F, A}, C: {ego, B, F}, F: {B, ego, A}}
     e = edges_of(build_graph(scene()))
     assert {d: {s for s, dd in e if dd == d} for d in range(5)} == want
-    # (dx / 50, dy / 50, dvx / 20, dvy / 20, LeftOf, SameLane) of the source relative to the target.
-    np.testing.assert_allclose(e[B, ego], [2 / 50, 3.75 / 50, 5 / 20, 0, 1, 0], atol=1e-6)  # B is left of the ego
-    np.testing.assert_allclose(e[ego, B], [-2 / 50, -3.75 / 50, -5 / 20, 0, 0, 0], atol=1e-6)  # not the other way
-    np.testing.assert_allclose(e[A, ego], [30 / 50, 0, -5 / 20, 0, 0, 1], atol=1e-6)  # same lane, ahead
-    np.testing.assert_allclose(e[F, ego], [15 / 50, -3.75 / 50, -2 / 20, 0, 0, 0], atol=1e-6)
-    np.testing.assert_allclose(e[ego, C], [30 / 50, 3.75 / 50, -2 / 20, 0, 0, 0], atol=1e-6)
-    np.testing.assert_allclose(e[F, C], [45 / 50, 0, -4 / 20, 0, 0, 1], atol=1e-6)  # C's lane, 45 m ahead
+    # (dx / 50, dy / 50, dvx / 20, dvy / 20, LeftOf, SameLane, gap / 50) of the source relative to the
+    # target; the gap between the bumpers: |dx| less the half lengths 2.254 m (the ego) and 2.25 m.
+    beside = (2 - 2.254 - 2.25) / 50  # B overlaps the ego longitudinally: a negative gap
+    np.testing.assert_allclose(e[B, ego], [2 / 50, 3.75 / 50, 5 / 20, 0, 1, 0, beside], atol=1e-6)  # B left of the ego
+    np.testing.assert_allclose(e[ego, B], [-2 / 50, -3.75 / 50, -5 / 20, 0, 0, 0, beside], atol=1e-6)  # not vice versa
+    np.testing.assert_allclose(e[A, ego], [30 / 50, 0, -5 / 20, 0, 0, 1, (30 - 4.504) / 50], atol=1e-6)  # same lane
+    np.testing.assert_allclose(e[F, ego], [15 / 50, -3.75 / 50, -2 / 20, 0, 0, 0, (15 - 4.504) / 50], atol=1e-6)
+    np.testing.assert_allclose(e[ego, C], [30 / 50, 3.75 / 50, -2 / 20, 0, 0, 0, (30 - 4.504) / 50], atol=1e-6)
+    np.testing.assert_allclose(e[F, C], [45 / 50, 0, -4 / 20, 0, 0, 1, (45 - 4.5) / 50], atol=1e-6)  # C's lane
 
 
 def test_a_graph_cut_to_the_egos_receptive_field():
@@ -175,11 +179,12 @@ def test_absent_and_nan_vehicles_are_not_nodes():
 def test_no_overtaking_distance():
     road = Road((0.0, 3.75, 7.5), 0.0, 1000.0, (Sign("no_overtaking", 300.0), Sign("no_overtaking_end", 500.0),
                                                   Sign("no_overtaking", 700.0)))
-    x = np.array([150.0, 250.0, 300.0, 350.0, 450.0, 500.0, 650.0, 800.0])
-    # ahead: 150 m (out of range) -> 100, 50; at and past the sign: 0, -50, -150 clipped to -100;
-    # the end sign hands over to the next sign, 200 m ahead -> 100, then 50; inside its zone -100.
-    np.testing.assert_allclose(no_overtaking_distance(road, x), [100, 50, 0, -50, -100, 100, 50, -100])
-    np.testing.assert_allclose(no_overtaking_distance(ROAD.with_signs(()), x), 100.0)
+    x = np.array([0.0, 49.99, 50.0, 250.0, 300.0, 350.0, 450.0, 500.0, 650.0, 800.0])
+    # ahead: 300 m (out of range) -> 250, 250.01 -> 250, 250 m (the range) -> 250, 50; at and past the
+    # sign: 0, -50, -150 clipped to -100; the end sign hands over to the next sign, 200 m ahead -> 200,
+    # then 50; inside its zone -100.
+    np.testing.assert_allclose(no_overtaking_distance(road, x), [250, 250, 250, 50, 0, -50, -100, 200, 50, -100])
+    np.testing.assert_allclose(no_overtaking_distance(ROAD.with_signs(()), x), 250.0)
 
 
 def ordinary_traffic(rng: np.random.Generator, B: int, M: int = 20, road: Road = ROAD) -> StateBatch:
