@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from stlkit.errors import UsageError
+from stlkit.learning.rewards import TARGETS
 
 
 def opt(default, help: str):
@@ -20,8 +21,9 @@ def opt(default, help: str):
 @dataclass
 class Args:
     rule: str = opt("R_I6", 'the rule whose robustness is the reward (R_G1, R_I6, R_I2, or any rule of the rule files)')
-    target: str = opt("robustness", "what the critic learns: 'robustness' (the rule's robustness and the progression) "
-                                    "or 'violation' (the rule's violation alone, max(0, -rho))")
+    target: str = opt("robustness", "what the critic learns: 'robustness' (the rule's robustness and the progression), "
+                                    "'violation' (the rule's violation alone, max(0, -rho)) or 'boolean' (-1 per "
+                                    "step the rule is broken)")
     steps: int = opt(20000, 'environment steps of 0.1 s to train for, rounded up to whole rollouts')
     out: Path = opt(Path("runs/critic"), 'the run folder')
     seed: int = opt(0, "seed of the critic's initial weights, the generated traffic, the episodes and the minibatches")
@@ -38,9 +40,14 @@ class Args:
     lam: float = opt(0.95, 'GAE λ of the TD(λ) targets')
     max_grad_norm: float = opt(0.5, 'gradient norm clip')
     value_weight: float = opt(0.1, "weight w of the critic's cost -w·V in the planner that drives")
-    value_scale: float = opt(100.0, "the critic's output scale, that of the returns (hundreds)")
+    value_scale: float | None = opt(None, "the critic's output scale, that of the returns; default: the target's "
+                                          "(100 for robustness, 10 for violation and boolean)")
     checkpoint_every: int = opt(8, 'updates between checkpoints (each ends the episode in progress)')
     level: int = opt(1, 'sampling level of the planner')
+    horizon: float = opt(2.0, "[s] the driving planner's horizon, a multiple of 0.1")
+    rulebook: bool = opt(False, 'the driving planner chooses by the rule book first, then by cost')
+    explore: float = opt(0.0, "share of planning cycles in which the ego follows a random valid candidate instead "
+                              "of the planner's choice, so that the critic also sees what the planner would not do")
     time_limit: float = opt(40.0, '[s] episode time limit')
 
     def __post_init__(self) -> None:
@@ -57,12 +64,18 @@ class Args:
                   ("gamma", 0 < self.gamma <= 1, "in (0, 1]"), ("lam", 0 <= self.lam <= 1, "in [0, 1]"),
                   ("max_grad_norm", self.max_grad_norm > 0, "positive"),
                   ("value_weight", self.value_weight >= 0, "non-negative"),
-                  ("value_scale", self.value_scale > 0, "positive"), ("level", self.level in (0, 1, 2, 3), "0-3"),
+                  ("value_scale", self.value_scale is None or self.value_scale > 0, "positive"),
+                  ("level", self.level in (0, 1, 2, 3), "0-3"),
+                  ("horizon", 2.0 <= self.horizon <= 10.0 and abs(self.horizon * 10 - round(self.horizon * 10)) < 1e-6,
+                   "a multiple of 0.1 in [2, 10] (the critic values states up to 2 s along a candidate)"),
                   ("time_limit", self.time_limit > 0, "positive"),
-                  ("target", self.target in ("robustness", "violation"), "'robustness' or 'violation'")]
+                  ("explore", 0.0 <= self.explore <= 1.0, "in [0, 1]"),
+                  ("target", self.target in TARGETS, " or ".join(map(repr, TARGETS)))]
         for name, ok, what in checks:
             if not ok:
                 raise UsageError(f"--{name.replace('_', '-')} must be {what}, got {getattr(self, name)!r}")
+        if self.value_scale is None:
+            self.value_scale = TARGETS[self.target]
         if self.scenarios is not None and not self.scenarios.is_dir():
             raise UsageError(f"--scenarios {self.scenarios}: not a folder of recordings")
 

@@ -66,15 +66,30 @@ def violation_reward(info: dict, rule: str) -> np.ndarray:
     return -np.maximum(0.0, -robustness_reward(info, rule))
 
 
-#: The critic targets a training phase may learn: "robustness", the rule's robustness plus the
-#: progression (the paper's); "violation", the rule's violation alone (docs/learning.md compares them).
-TARGETS = ("robustness", "violation")
+def broken_reward(info: dict, rule: str) -> np.ndarray:
+    """-1 at each executed step at which the rule's body is broken (ρ < 0), else 0, (n,).
+
+    Its value is minus the expected discounted time [steps] the rule will be broken: the Boolean
+    verdict that the monitor, the rule book and an episode's count of violations all judge by,
+    whatever the robustness's scale. A rule whose violations are a few hundredths of its scale
+    (R_G1's safe distance over 200 m) weighs as much as one broken by a whole lane (R_I6).
+    """
+    return -(robustness_reward(info, rule) < 0).astype(float)
+
+
+#: The critic targets a training phase may learn, with the scale of their returns (the critic's
+#: `value_scale`): "robustness", the rule's robustness plus the progression (the paper's), returns
+#: in the hundreds; "violation", -10·max(0, -ρ); "boolean", -1 per step broken, minus the expected
+#: discounted time broken, at most 100 steps at γ = 0.99 (docs/learning.md compares them).
+TARGETS = {"robustness": 100.0, "violation": 10.0, "boolean": 10.0}
 
 
 def step_rewards(info: dict, rule: str, goal_x: float, target: str = "robustness") -> np.ndarray:
     """The reward of each executed step of a training phase for `rule`, (n,)."""
     if target == "violation":
         return violation_reward(info, rule)
+    if target == "boolean":
+        return broken_reward(info, rule)
     if target != "robustness":
         raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {target!r}")
     return robustness_reward(info, rule) + progress_reward(info, goal_x)

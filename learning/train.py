@@ -238,7 +238,8 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     # The actor: the baseline planner (standard costs and the immediate rule cost) with the
     # current critic as a value cost. The critic is the same object the optimizer updates.
     value = CriticCost(critic, POINTS, "mean", name=f"value_{args.rule}")
-    planner = baseline(PlannerConfig(level=args.level), critics=[(value, args.value_weight)])
+    planner = baseline(PlannerConfig(level=args.level, horizon=args.horizon), rulebook_mode=args.rulebook,
+                       critics=[(value, args.value_weight)] if args.value_weight else [])
     env = ReplayEnv(traffic, planner, EnvConfig(time_limit=args.time_limit, rules=(args.rule,)),
                     rules=load_rules(args.rules) if args.rules is not None else None)
 
@@ -247,9 +248,17 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
         _, info = env.reset(seed=int(rng.integers(2**31)))
         return build_graph(executed_states(env, info), hops=len(critic.convs))
 
+    def explored():
+        """None (the planner chooses), or in a share `explore` of the cycles a random valid candidate."""
+        if not args.explore or rng.random() >= args.explore:
+            return None
+        plan = env.plan()
+        valid = np.flatnonzero(plan.selection.valid)
+        return plan.candidates.take([int(rng.choice(valid))]) if len(valid) else plan.trajectory
+
     def macro_step() -> list[tuple[Graph, float, bool, bool]]:
         """One planning cycle: (next state, reward, terminated, truncated) of each step it executed."""
-        _, _, terminated, truncated, info = env.step(None)
+        _, _, terminated, truncated, info = env.step(explored())
         g = build_graph(executed_states(env, info), hops=len(critic.convs))  # the n states reached
         r = reward(info, env.setup.goal_x)  # (n,)
         n = len(r)

@@ -22,7 +22,7 @@ def add_arguments(p) -> None:
         if f.type == "bool":
             p.add_argument(flag, dest=f.name, action="store_true", help=doc)
             continue
-        kind = types.get(f.type, str)  # paths arrive as text; Args makes them Paths
+        kind = types.get(f.type.split(" | ")[0], str)  # paths arrive as text; Args makes them Paths
         metavar = "DIR" if "Path" in f.type else {"seed": "S", "rule": "RULE"}.get(
             f.name, "N" if f.type == "int" else "X")
         default = str(f.default) if isinstance(f.default, Path) else f.default
