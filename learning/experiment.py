@@ -1,19 +1,24 @@
-"""The experiment: train the three critics, then compare the learned planner with the baseline on held-out traffic.
+"""The experiment: does a critic let the planner avoid violations beyond its horizon? Several seeds, paired.
 
-1. Scenarios (`stlkit.learning.experiment_set`): seeded 40 s windows of generated highD-format traffic (or of
-   real highD recordings), each with a no-overtaking sign; 80 % train, 20 % held out.
-2. Training (`stlkit.learning.train.train`): one phase per rule, R_I2, R_I6 and R_G1, in the training
-   windows' traffic only, each giving its own critic.
-3. The critics' weight: the learned planner adds each critic as a cost -w·V; w is chosen by driving
-   the training windows from their own starts (`choose_weight`).
-4. Evaluation (`stlkit.learning.evaluation`): on every held-out window, from the same start, the baseline
-   (the standard costs and the immediate rule robustness) and the learned planner (the same planner
-   and weights plus the three critics); the monitor judges every episode.
-5. The paper's pictures (`stlkit.learning.heatmap`, `stlkit.learning.figures`) and the targets, written as
-   `results.md` and `results.json` (every number) in the output folder.
+1. Episodes (`cases`): seeded 40 s windows of generated highD-format traffic (or of real highD
+   recordings), each with a no-overtaking sign, and the scenario families that need foresight
+   (`stlkit.learning.families`); each split into training and held-out cases. The set is the same
+   for every training seed, so all planners drive the same held-out episodes.
+2. Baselines (`baseline_runs`, once): on every held-out case today's baseline (2 s), the rule-book
+   baseline (3 s), the keep-right baseline and the oracle, the rule-book planner with an 8 s horizon
+   that labels which episodes need foresight.
+3. Per training seed (`seed_run`): one critic per rule trained on the training cases, the rule-book
+   baseline driving with its critic; the critics' weight chosen on training cases only, w = 0 (no
+   critic) allowed; the learned planner (the rule-book baseline plus the critics) on every held-out
+   case; the foresight AUCs of the critics; the truck-and-sign scenario with a 2 s horizon.
+4. The comparison (`stlkit.learning.outcomes`): exact McNemar tests pooled over seeds and per seed,
+   Wilson intervals, paired bootstrap intervals of differences, the spread across seeds, every
+   target met or not; `results.md` and `results.json` (every number and every episode).
 
-Nothing is chosen by looking at the held-out windows: the planners and all their weights are fixed
-before the evaluation runs, and it runs once. A seed names the whole experiment.
+Nothing is chosen by looking at the held-out cases: the planners, the weights and the rule of
+the weight's choice are fixed before the held-out episodes are driven. Every stage writes its
+result beside the others, so an interrupted experiment run again with the same options goes on
+where it stopped. `--jobs N` runs the seeds (and the baselines' parts) in N processes.
 """
 
 from __future__ import annotations
@@ -22,7 +27,9 @@ import json
 import math
 import shutil
 import time
-from dataclasses import asdict, dataclass, replace
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Callable
 
@@ -31,86 +38,259 @@ import numpy as np
 from stlkit.traffic.files import write_text
 from stlkit.traffic.rulefiles import builtin_params
 
-PHASES = ("R_I2", "R_I6", "R_G1")  # the trainer's order: the hardest rule first, as in the paper
-R_I6_SIGN = 300.0  # [m] where the R_I6 heatmap puts its sign
+PHASES = ("R_I2", "R_I6", "R_G1")  # the trainer's order
+R_I6_SIGN = 400.0  # [m] where the R_I6 heatmap puts its sign: beyond the critic's 250 m sight of it
 DETECTION_RANGE = builtin_params()["detection_range"]  # [m] the zone begins this far before the sign
-FORESIGHT = 15.0  # [m] how much earlier than the detection range the R_I6 value must start to fall
 HEATMAP_SPEED = 25.0  # [m/s] the ego's speed on the heatmaps
-#: The critics' weights that the experiment chooses from, on the training windows (0.1: the trainer's).
-WEIGHTS = (0.1, 0.3, 1.0, 3.0)
+#: The critics' weights the experiment chooses from on the training cases; 0: the rule-book baseline.
+WEIGHTS = (0.0, 10.0, 30.0, 100.0)
+#: The planners driven on every held-out case besides the learned one, by name.
+BASELINES = ("baseline", "rulebook", "keep_right", "oracle")
+REFERENCE = "rulebook"  # the baseline the learned planner is compared with, and built on
 
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """Everything the experiment depends on; the seed fixes every random draw."""
+    """Everything the experiment depends on; `seed` fixes the episodes, `seeds` the training runs."""
 
     out: Path
-    scenarios: int = 100  # windows in all; 20 % are held out
-    highd: Path | None = None  # a folder of highD recordings instead of generated traffic
+    scenarios: int = 240  # random windows in all; `held_out` of them are held out
+    members: int = 60  # cases of each scenario family but truck-and-sign; half are held out
+    truck_members: int = 180  # cases of the truck-and-sign family, the one about R_I6; half are held out
+    held_out: float = 0.5  # share of the random windows held out
+    highd: Path | None = None  # a folder of highD recordings instead of generated windows
     steps: int = 20000  # environment steps per training phase
-    seed: int = 0
-    threads: int = 1  # torch threads
+    seed: int = 0  # of the episodes (windows and families)
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  # training seeds
+    jobs: int = 1  # processes
+    threads: int = 1  # torch threads per process
     phases: tuple[str, ...] = PHASES
-    weights: tuple[float, ...] = WEIGHTS  # the critics' weight in the learned planner is chosen among these
+    weights: tuple[float, ...] = WEIGHTS
+    target: str = "boolean"  # the critics' reward (stlkit.learning.rewards.TARGETS)
+    train_weight: float = 10.0  # the critic's weight in the planner that drives while it trains
+    explore: float = 0.15  # share of training cycles that follow a random valid candidate
+    selection: int = 100  # training cases the weight is chosen on
 
     def to_json(self) -> dict:
-        return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self).items()}
+        return {k: (str(v) if isinstance(v, Path) else list(v) if isinstance(v, tuple) else v)
+                for k, v in asdict(self).items()}
 
 
-# --------------------------------------------------------------------------- the steps
+# --------------------------------------------------------------------------- the episodes
 
 
-def scenario_set(config: ExperimentConfig, log: Callable[[str], None] = print):
-    """The windows of the experiment, generated or cut from the highD recordings."""
+@dataclass(frozen=True)
+class Case:
+    """One episode to drive: a window of traffic or a family member, with its start, goal and sign."""
+
+    name: str  # "window 17" or "cut_in 4"
+    kind: str  # the window's kind (stlkit.learning.experiment_set.KINDS), "highd", or the family
+    held_out: bool
+    scenario: object = field(repr=False)  # TrainingScenario
+    family: bool = False
+    params: dict = field(default_factory=dict)
+
+
+def cases(config: ExperimentConfig, log: Callable[[str], None] = print) -> list[Case]:
+    """The random windows and the family members, each marked training or held out."""
     from stlkit.learning import experiment_set as sets
+    from stlkit.learning.families import FAMILIES, family
 
     done = [0]
 
     def tick(n: int) -> None:
         done[0] += n
-        if done[0] % 10 == 0 or done[0] == config.scenarios:
-            log(f"  scenarios: {done[0]}/{config.scenarios}")
+        if done[0] % 20 == 0 or done[0] == config.scenarios:
+            log(f"  windows: {done[0]}/{config.scenarios}")
 
     if config.highd is None:
-        return sets.generated(config.scenarios, config.seed, progress=tick)
-    from stlkit.traffic.recordings import read_scenarios, recording_files
+        sset = sets.generated(config.scenarios, config.seed, progress=tick, held_out=config.held_out)
+    else:
+        from stlkit.traffic.recordings import read_scenarios, recording_files
 
-    recordings = [s for f in recording_files(config.highd) for s in read_scenarios(f)]
-    return sets.from_recordings(recordings, config.scenarios, config.seed, progress=tick)
-
-
-def training_traffic(train) -> list:
-    """The traffic of the training windows, their signs taken away.
-
-    The trainer then draws a start, a goal and a sign anew at every episode (as the paper does), so
-    that 20 000 steps see many more situations than the windows' own starts; the held-out windows
-    are driven from their own starts and signs.
-    """
-    return [replace(s.scenario, road=s.scenario.road.with_signs(())) for s in train]
+        recordings = [s for f in recording_files(config.highd) for s in read_scenarios(f)]
+        sset = sets.from_recordings(recordings, config.scenarios, config.seed, progress=tick, held_out=config.held_out)
+    out = [Case(f"window {w.index}", w.kind, w.held_out, s) for w, s in zip(sset.windows, sset.scenarios)]
+    members = [m for name in FAMILIES  # a loop over the families
+               for m in family(name, config.truck_members if name == "truck_and_sign" else config.members, config.seed)]
+    for m in members:  # a loop over the family members
+        out.append(Case(f"{m.family} {m.index}", m.family, m.index % 2 == 1, m.scenario, True, m.params))
+    return out
 
 
-def train_phases(config: ExperimentConfig, train, log: Callable[[str], None] = print) -> dict[str, dict]:
-    """One critic per rule on the training windows' traffic; a finished phase is not run again."""
-    from stlkit.learning.train import Args
+def training_traffic(train: list[Case]) -> list:
+    """What the critics train in: the training windows' recordings, their signs taken away (the trainer
+    draws a start, a goal and a sign anew at every episode), and the training family members as they are."""
+    from dataclasses import replace
+
+    windows = [replace(c.scenario.scenario, road=c.scenario.scenario.road.with_signs(())) for c in train if not c.family]
+    return windows + [c.scenario for c in train if c.family]
+
+
+def selection_cases(train: list[Case], count: int) -> list[Case]:
+    """`count` training cases spread evenly over the windows and the families, for the weight's choice."""
+    if count >= len(train):
+        return list(train)
+    pick = np.linspace(0, len(train) - 1, count).round().astype(int)
+    return [train[i] for i in sorted(set(pick.tolist()))]
+
+
+# --------------------------------------------------------------------------- the planners
+
+
+def planner(name: str, critics: dict | None = None, weight: float = 0.0, horizon: float | None = None):
+    """A planner of the experiment by name; `learned` is the rule-book baseline plus every critic as -weight·V."""
+    from stlkit.planner.plan import ORACLE_HORIZON, RULEBOOK_HORIZON, baseline, keep_right_baseline, rulebook_baseline
+
+    match name:
+        case "baseline":
+            return baseline()
+        case "rulebook":
+            return rulebook_baseline(horizon or RULEBOOK_HORIZON)
+        case "keep_right":
+            return keep_right_baseline()
+        case "oracle":
+            return rulebook_baseline(ORACLE_HORIZON)
+        case "learned":
+            extra = tuple((c, weight) for c in (critics or {}).values()) if weight else ()
+            return rulebook_baseline(horizon or RULEBOOK_HORIZON, critics=extra)
+    raise ValueError(f"unknown planner {name!r}")
+
+
+def planners(critics: dict[str, object], weight: float) -> dict:
+    """Today's baseline and the learned planner, as the demo compares them."""
+    return {"baseline": planner("baseline"), "learned": planner("learned", critics, weight)}
+
+
+def drive_cases(name: str, cases_: list[Case], critics: dict | None = None, weight: float = 0.0,
+                horizon: float | None = None) -> list[dict]:
+    """Every case driven by one planner, judged by the monitor: the episodes as JSON."""
+    from stlkit.learning.evaluation import drive
+
+    p = planner(name, critics, weight, horizon)
+    return [{"case": c.name, "kind": c.kind, **drive(p, c.scenario, k, name).to_json()}
+            for k, c in enumerate(cases_)]  # a loop over episodes
+
+
+# --------------------------------------------------------------------------- the stages
+
+
+def _stage(path: Path, compute: Callable[[], dict]) -> dict:
+    """The stage's result from its file, or computed and written there (atomically)."""
+    if path.exists():
+        return json.loads(path.read_text())
+    result = _plain(compute())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text(path, json.dumps(result) + "\n")
+    return result
+
+
+def baseline_part(out: Path, name: str, part: int, parts: int, held: list[Case]) -> dict:
+    """One planner on every `parts`-th held-out case from `part` on (the baselines run in parts, in parallel)."""
+    chosen = held[part::parts]
+
+    def compute():
+        start = time.perf_counter()
+        return {"planner": name, "episodes": drive_cases(name, chosen), "wall_s": time.perf_counter() - start}
+
+    return _stage(out / "baselines" / f"{name}_{part}of{parts}.json", compute)
+
+
+def seed_run(config: ExperimentConfig, seed: int, train: list[Case], held: list[Case]) -> dict:
+    """Train, choose the weight, drive the learned planner and measure foresight, for one training seed."""
+    import torch
+
+    torch.set_num_threads(config.threads)
+    folder = Path(config.out) / "seeds" / str(seed)
+
+    def compute():
+        clock = time.perf_counter()
+        training = train_phases(config, seed, train, folder)
+        trained_s = time.perf_counter() - clock
+        critics = load_critics({rule: t["run"] for rule, t in training.items()})
+        clock = time.perf_counter()
+        weight, table = choose_weight(critics, selection_cases(train, config.selection), config.weights)
+        chosen_s = time.perf_counter() - clock
+        clock = time.perf_counter()
+        episodes = drive_cases("learned", held, critics, weight)
+        driven_s = time.perf_counter() - clock
+        clock = time.perf_counter()
+        foresight = measure_foresight(critics, held, seed)
+        truck = truck_and_sign_runs(critics, weight)
+        return {"seed": seed, "weight": weight, "selection": table, "episodes": episodes, "foresight": foresight,
+                "truck_and_sign": truck,
+                "training": {r: {k: v for k, v in t.items() if k != "run"} for r, t in training.items()},
+                "wall_s": {"training": trained_s, "weight_selection": chosen_s, "evaluation": driven_s,
+                           "foresight_and_truck": time.perf_counter() - clock}}
+
+    return _stage(folder / "result.json", compute)
+
+
+def train_phases(config: ExperimentConfig, seed: int, train: list[Case], folder: Path) -> dict[str, dict]:
+    """One critic per rule on the training cases; a finished phase is not run again."""
+    from stlkit.learning.args import Args
     from stlkit.learning.train import train as run_phase
+    from stlkit.planner.plan import RULEBOOK_HORIZON
 
     traffic = training_traffic(train)
     out = {}
     for k, rule in enumerate(config.phases):  # a loop over the three phases
-        folder = Path(config.out) / "critics" / rule
-        if _finished(folder, config.steps):
-            log(f"phase {rule}: done before, kept ({folder})")
-        else:
-            log(f"phase {rule}: training {config.steps} steps on {len(train)} windows")
+        run = folder / "critics" / rule
+        if not _finished(run, config.steps):
+            args = Args(rule=rule, steps=config.steps, out=run, seed=seed * 1000 + k, threads=config.threads,
+                        resume=(run / "checkpoint.pt").exists(), target=config.target, rulebook=True,
+                        horizon=RULEBOOK_HORIZON, value_weight=config.train_weight, explore=config.explore)
             start = time.perf_counter()
-            args = Args(rule=rule, steps=config.steps, out=folder, seed=config.seed * 1000 + k,
-                        resume=(folder / "checkpoint.pt").exists(), threads=config.threads)
-            run_phase(args, scenarios=traffic, progress=True)
-            write_text(folder / WALL, json.dumps({"wall_s": time.perf_counter() - start}) + "\n")
-        out[rule] = {"run": folder, "wall_s": _wall(folder), **curve_summary(folder)}
-        log(f"phase {rule}: explained variance {out[rule]['final_explained_variance']:.3f} "
-            f"(last 10 % of updates {out[rule]['late_explained_variance']:.3f}), trained in {out[rule]['wall_s']:.0f} s")
+            run_phase(args, scenarios=traffic, progress=False)
+            write_text(run / WALL, json.dumps({"wall_s": time.perf_counter() - start}) + "\n")
+        out[rule] = {"run": run, "wall_s": _wall(run), **curve_summary(run)}
     return out
+
+
+def choose_weight(critics: dict[str, object], train: list[Case], weights: tuple[float, ...]) -> tuple[float, dict]:
+    """The critics' weight, chosen on training cases (never on held-out ones); 0 is the rule-book baseline.
+
+    Every weight drives the learned planner on the cases; the weight kept has the fewest ego-at-fault
+    collisions, then the fewest episodes that break R_G1, then R_I6, then R_I2 (the rule book's
+    order), then the fewest goals missed, then is the smallest. Returns it and every weight's counts.
+    """
+    from stlkit.learning.evaluation import RULES
+
+    table = {}
+    for w in weights:  # a loop over the candidate weights
+        episodes = drive_cases("learned", train, critics, w)
+        table[w] = {"ego_at_fault_collisions": sum(e["collision"] and e["ego_at_fault"] for e in episodes),
+                    **{r: sum(e["robustness"][r] < 0 for e in episodes) for r in RULES},
+                    "goal_missed": sum(not e["goal_reached"] for e in episodes), "episodes": len(episodes)}
+    key = lambda w: (table[w]["ego_at_fault_collisions"], *(table[w][r] for r in RULES),  # noqa: E731
+                     table[w]["goal_missed"], w)
+    return min(weights, key=key), {str(w): counts for w, counts in table.items()}
+
+
+def measure_foresight(critics: dict[str, object], held: list[Case], seed: int) -> dict:
+    """The AUCs of the critics' values for violations beyond the rule-book baseline's horizon, on the
+    held-out windows and, apart, on the held-out families (`stlkit.learning.foresight`)."""
+    from stlkit.learning import foresight
+
+    p = planner(REFERENCE)
+    nets = {rule: cost.critic for rule, cost in critics.items()}
+    steps = [foresight.drive(p, c.scenario, nets, c.name, "families" if c.family else "windows") for c in held]
+    rng = np.random.default_rng([seed, 13])
+    return {part: foresight.measure_rules([s for s in steps if s.family == part], rng)
+            for part in ("windows", "families") if any(s.family == part for s in steps)}
+
+
+def truck_and_sign_runs(critics: dict[str, object], weight: float) -> dict:
+    """The hand-built truck-and-sign scenario: the learned planner with the paper's 2 s horizon and with 3 s,
+    and the baselines, each from the same start."""
+    from stlkit.learning.evaluation import drive
+    from stlkit.planner.truck_and_sign import truck_and_sign as scenario
+
+    s = scenario()
+    runs = {"learned (2 s)": planner("learned", critics, weight, horizon=2.0), "learned": planner("learned", critics,
+                                                                                                   weight),
+            **{n: planner(n) for n in ("baseline", "rulebook")}}
+    return {n: drive(p, s, -1, n).to_json() for n, p in runs.items()}
 
 
 #: A phase's wall time [s], beside the trainer's files (a resumed phase counts only its last part).
@@ -165,53 +345,17 @@ def load_critics(folders: dict[str, Path]) -> dict[str, object]:
     return {rule: load_critic_cost(folder) for rule, folder in folders.items()}
 
 
-def trained_weight(folder: Path) -> float | None:
-    """The weight w of -w·V with which a phase's critic drove while it trained (None if unknown)."""
-    try:
-        config = json.loads((Path(folder) / "config.json").read_text())
-    except (OSError, ValueError):
-        return None
-    w = config.get("value_weight")
-    return float(w) if isinstance(w, (int, float)) else None
+# --------------------------------------------------------------------------- pictures
 
 
-def planners(critics: dict[str, object], weight: float) -> dict:
-    """The baseline and the learned planner: the same planner and weights, plus each critic as -weight·V."""
-    from stlkit.planner.plan import baseline
-
-    return {"baseline": baseline(), "learned": baseline(critics=tuple((c, weight) for c in critics.values()))}
-
-
-def choose_weight(critics: dict[str, object], train, weights: tuple[float, ...],
-                  log: Callable[[str], None] = print) -> tuple[float, dict]:
-    """The critics' weight, chosen on the training windows (never on the held-out ones).
-
-    Every candidate weight drives the learned planner from each training window's own start; the
-    weight kept has the fewest collisions, then the fewest episodes that break R_G1, then R_I6,
-    then R_I2 (the rule book's order), then is the smallest. Returns it and every weight's counts.
-    """
-    from stlkit.learning.evaluation import RULES, drive
-    from stlkit.planner.plan import baseline
-
-    table = {}
-    for w in (0.0, *weights):  # 0: the baseline, for reference
-        planner = baseline(critics=tuple((c, w) for c in critics.values())) if w else baseline()
-        episodes = [drive(planner, s, i, f"w={w}") for i, s in train]  # a loop over episodes
-        table[w] = {"collisions": sum(e.collision for e in episodes),
-                    **{r: sum(e.violated[r] for e in episodes) for r in RULES}}
-        log(f"  weight {w:g}: " + ", ".join(f"{k} {v}" for k, v in table[w].items()))
-    key = lambda w: (table[w]["collisions"], *(table[w][r] for r in RULES), w)  # noqa: E731
-    return min(weights, key=key), {str(w): counts for w, counts in table.items()}
-
-
-def truck_and_sign(planners: dict, out: Path) -> dict:
-    """Both planners in the hand-built truck-and-sign scenario, and its picture."""
+def truck_and_sign(planners_: dict, out: Path) -> dict:
+    """The planners in the hand-built truck-and-sign scenario, and its picture."""
     from stlkit.learning.evaluation import drive
     from stlkit.learning.figures import trajectories
     from stlkit.planner.truck_and_sign import truck_and_sign as scenario
 
     s = scenario()
-    episodes = {name: drive(p, s, -1, name, keep_path=True) for name, p in planners.items()}
+    episodes = {name: drive(p, s, -1, name, keep_path=True) for name, p in planners_.items()}
     tr = s.scenario.traffic
     others = tr.window(0, tr.num_samples)
     paths = {n: (np.array(e.path["x"]), np.array(e.path["y"])) for n, e in episodes.items()}
@@ -236,7 +380,7 @@ def heatmaps(critics: dict[str, object], scenarios, out: Path) -> dict:
     from stlkit.traffic.world import Road, Sign
 
     result = {}
-    empty = Road((0.0, 3.75, 7.5, 11.25), 0.0, 420.0, (Sign("no_overtaking", R_I6_SIGN),))
+    empty = Road((0.0, 3.75, 7.5, 11.25), 0.0, R_I6_SIGN + 120.0, (Sign("no_overtaking", R_I6_SIGN),))
     busy = max(scenarios, key=lambda s: (s.scenario.road.num_lanes, int(s.scenario.traffic.window(0, 1).present.sum())))
     traffic_road = busy.scenario.road.with_signs(())
     traffic = busy.scenario.traffic.window(0, 1)
@@ -245,11 +389,8 @@ def heatmaps(critics: dict[str, object], scenarios, out: Path) -> dict:
         grid = Grid.over(road)
         v = value_map(critic, road, grid, others, HEATMAP_SPEED)
         rho = robustness_map(rule, road, grid, others, HEATMAP_SPEED)
-        entry = {"speed": HEATMAP_SPEED, "grid": {"dx": float(grid.x[1] - grid.x[0]), "dy": float(grid.y[1] - grid.y[0]),
-                                                  "x": [float(grid.x[0]), float(grid.x[-1])],
-                                                  "y": [float(grid.y[0]), float(grid.y[-1])]},
-                 "value_range": [float(v.min()), float(v.max())], "robustness_range": [float(rho.min()), float(rho.max())],
-                 "file": f"heatmap_{rule}.png"}
+        entry = {"speed": HEATMAP_SPEED, "value_range": [float(v.min()), float(v.max())],
+                 "robustness_range": [float(rho.min()), float(rho.max())], "file": f"heatmap_{rule}.png"}
         falls = None
         if rule == "R_I6":
             entry["fall"] = fall_start(v, road, grid, R_I6_SIGN)
@@ -264,109 +405,98 @@ def heatmaps(critics: dict[str, object], scenarios, out: Path) -> dict:
     return result
 
 
-def targets(evaluation: dict, maps: dict, training: dict) -> list[dict]:
-    """Each target of the method: met or not, with its numbers."""
-    b, l = evaluation["summary"]["baseline"], evaluation["summary"]["learned"]
-    out = []
-    i6b, i6l = b["rules"]["R_I6"]["violations"], l["rules"]["R_I6"]["violations"]
-    out.append({"target": "R_I6 violations of the learned planner at most half the baseline's",
-                "met": bool(i6l <= 0.5 * i6b), "detail": f"{i6l} vs {i6b} of {b['episodes']} held-out episodes"})
-    g1b, g1l = b["rules"]["R_G1"]["violations"], l["rules"]["R_G1"]["violations"]
-    out.append({"target": "no more R_G1 violations", "met": bool(g1l <= g1b), "detail": f"{g1l} vs {g1b}"})
-    cb, cl = b["collisions"], l["collisions"]
-    out.append({"target": "no more collisions", "met": bool(cl <= cb), "detail": f"{cl} vs {cb}"})
-    if "R_I6" in maps:
-        lanes = maps["R_I6"]["fall"]["lanes"]
-        left, right = lanes[max(lanes)], lanes[min(lanes)]
-        need = DETECTION_RANGE + FORESIGHT
-        d = left["before_sign_m"]
-        out.append({"target": f"R_I6 value starts to fall >= {need:.0f} m before the sign "
-                              f"({FORESIGHT:.0f} m before the {DETECTION_RANGE:.0f} m detection range)",
-                    "met": bool(d is not None and d >= need),
-                    "detail": f"left lane: {'never' if d is None else f'{d:.1f} m'} before the sign"})
-        dr = right["before_sign_m"]
-        earlier = d is not None and (dr is None or d > dr)
-        out.append({"target": "R_I6 value lower in the left lane earlier than in the right (the trapezoid)",
-                    "met": bool(earlier),
-                    "detail": f"left {'never' if d is None else f'{d:.1f} m'}, right "
-                              f"{'never' if dr is None else f'{dr:.1f} m'} before the sign"})
-    for rule, need in (("R_G1", 0.9), ("R_I6", 0.9), ("R_I2", 0.7)):
-        if rule in training:
-            ev = training[rule]["late_explained_variance"]
-            out.append({"target": f"{rule} explained variance >= {need} at the end of its phase",
-                        "met": bool(ev >= need),
-                        "detail": f"{ev:.3f} (mean of the last 10 % of updates; last update "
-                                  f"{training[rule]['final_explained_variance']:.3f})"})
-    return out
-
-
 # --------------------------------------------------------------------------- the whole
 
 
 def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
-    """The experiment from scenarios to results.md; returns what results.json holds."""
-    import torch
-
-    from stlkit.learning.evaluation import evaluate
-    from stlkit.learning.figures import curves
+    """The experiment from the episodes to results.md; returns what results.json holds."""
+    from stlkit.learning.outcomes import summarise, targets
     from stlkit.learning.report import write_markdown
 
-    torch.set_num_threads(config.threads)
-    torch.manual_seed(config.seed)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    timings: dict[str, float] = {}
+    started = time.perf_counter()
+    log(f"episodes: {config.scenarios} windows and {config.members} cases of each family, seed {config.seed}")
     clock = time.perf_counter()
+    all_cases = cases(config, log)
+    train = [c for c in all_cases if not c.held_out]
+    held = [c for c in all_cases if c.held_out]
+    cases_s = time.perf_counter() - clock
+    log(f"episodes: {len(train)} to train on, {len(held)} held out ({cases_s:.0f} s)")
 
-    log(f"scenarios: {config.scenarios} windows, seed {config.seed}"
-        + (f", from {config.highd}" if config.highd else ", generated"))
-    sset = scenario_set(config, log)
-    timings["scenarios_s"] = time.perf_counter() - clock
-    train, held = sset.train, sset.part(True)
-    log(f"scenarios: {len(train)} to train on, {len(held)} held out ({timings['scenarios_s']:.0f} s)")
-
-    training = train_phases(config, train, log)
-    timings["training_s"] = sum(t["wall_s"] for t in training.values())  # NaN when a phase's time is unknown
-
-    folders = {rule: t["run"] for rule, t in training.items()}
-    critics = load_critics(folders)
-    log(f"critic weight: choosing among {', '.join(map(str, config.weights))} on the {len(train)} training windows")
+    parts = max(config.jobs, 1)
     clock = time.perf_counter()
-    weight, selection = choose_weight(critics, sset.part(False), config.weights, log)
-    timings["weight_selection_s"] = time.perf_counter() - clock
-    log(f"critic weight: {weight:g}")
-    pl = planners(critics, weight)
-    log(f"evaluation: {len(held)} held-out windows, baseline and learned planner")
-    clock = time.perf_counter()
-    ev = evaluate(pl, [(w.index, s) for w, s in held], seed=config.seed, progress=lambda m: log("  " + m))
-    timings["evaluation_s"] = time.perf_counter() - clock
-    evaluation = ev.to_json()
+    with ProcessPoolExecutor(max_workers=config.jobs, mp_context=get_context("spawn")) if config.jobs > 1 else \
+            _Inline() as pool:
+        seeds = {s: pool.submit(seed_run, config, s, train, held) for s in config.seeds}  # the long tasks first
+        base = {(n, k): pool.submit(baseline_part, out, n, k, parts, held) for n in BASELINES for k in range(parts)}
+        runs = {}
+        for s, f in seeds.items():
+            runs[s] = f.result()
+            log(f"seed {s}: weight {runs[s]['weight']:g}, "
+                + ", ".join(f"{k} {v / 60:.1f} min" for k, v in runs[s]["wall_s"].items()))
+        baselines = {n: _join([base[(n, k)].result() for k in range(parts)], held) for n in BASELINES}
+    computed_s = time.perf_counter() - clock
+    log(f"seeds and baselines: {computed_s / 60:.1f} min")
 
-    clock = time.perf_counter()
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
-    truck = truck_and_sign(pl, figures)
-    frames = {rule: metrics(folder) for rule, folder in folders.items()}
-    curves(frames, "explained_variance", "explained variance", figures / "explained_variance.png")
-    curves(frames, "episode_reward_mean", "episode reward mean", figures / "episode_reward_mean.png")
-    maps = heatmaps({rule: cost.critic for rule, cost in critics.items()}, ordinary(held), figures)
-    timings["figures_s"] = time.perf_counter() - clock
-
-    results = {"config": config.to_json(),
-               "scenarios": {"count": len(sset.windows), "train": len(train), "held_out": len(held),
-                             "kinds": _kinds(sset.windows), "held_out_indices": [w.index for w, _ in held]},
-               "training": {rule: {**{k: v for k, v in t.items() if k != "run"}, "run": str(Path("critics") / rule),
-                                   "trained_weight": trained_weight(t["run"])} for rule, t in training.items()},
-               "critic_weight": {"chosen": weight, "on_training_windows": selection},
-               "evaluation": evaluation, "truck_and_sign": truck, "heatmaps": maps,
-               "targets": targets(evaluation, maps, training), "timings": timings, "machine": machine(config)}
+    shipped_seed = config.seeds[0]
+    critics = load_critics({r: out / "seeds" / str(shipped_seed) / "critics" / r for r in config.phases})
+    weight = runs[shipped_seed]["weight"]
+    truck = truck_and_sign({"baseline": planner("baseline"), "rulebook": planner("rulebook"),
+                            "learned (2 s)": planner("learned", critics, weight, horizon=2.0)}, figures)
+    maps = heatmaps({r: c.critic for r, c in critics.items()},
+                    [c.scenario for c in held if not c.family and c.kind in ("free", "highd")]
+                    or [c.scenario for c in held], figures)
+    summary = summarise(baselines, runs, held)
+    results = {"config": config.to_json(), "cases": _case_table(all_cases), "shipped_seed": shipped_seed,
+               "summary": summary, "targets": targets(summary, total_s=cases_s + computed_s),
+               "truck_and_sign_picture": truck, "heatmaps": maps,
+               "seeds": {str(s): {k: v for k, v in r.items() if k != "episodes"} for s, r in runs.items()},
+               "baselines": baselines, "learned": {str(s): r["episodes"] for s, r in runs.items()},
+               "timings": {"cases_s": cases_s, "seeds_and_baselines_s": computed_s,
+                           "total_s": time.perf_counter() - started}, "machine": machine(config)}
     results = _plain(results)
-    write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
+    write_text(out / "results.json", json.dumps(results) + "\n")
     write_markdown(results, out / "results.md")
     log(f"results: {out / 'results.md'}, {out / 'results.json'}")
     for t in results["targets"]:
         log(f"  {'met    ' if t['met'] else 'NOT met'}  {t['target']}: {t['detail']}")
     return results
+
+
+class _Inline:
+    """A pool of no processes: each task runs when submitted (`--jobs 1`)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def submit(self, fn, *args):
+        value = fn(*args)
+
+        class Done:
+            def result(self):
+                return value
+
+        return Done()
+
+
+def _join(parts: list[dict], held: list[Case]) -> list[dict]:
+    """The episodes of a planner's parts, back in the held-out cases' order."""
+    by_case = {e["case"]: e for p in parts for e in p["episodes"]}
+    return [by_case[c.name] for c in held]
+
+
+def _case_table(all_cases: list[Case]) -> dict:
+    table: dict[str, dict[str, int]] = {}
+    for c in all_cases:  # a loop over the cases: a few hundred
+        row = table.setdefault(c.kind, {"train": 0, "held_out": 0})
+        row["held_out" if c.held_out else "train"] += 1
+    return table
 
 
 def machine(config: ExperimentConfig) -> dict:
@@ -376,19 +506,9 @@ def machine(config: ExperimentConfig) -> dict:
 
     import torch
 
-    return {"cpu_cores": os.cpu_count(), "torch_threads": config.threads, "processor": platform.machine(),
-            "python": platform.python_version(), "numpy": np.__version__, "torch": torch.__version__}
-
-
-def _kinds(windows) -> dict:
-    from stlkit.learning.experiment_set import KINDS
-
-    order = {k: i for i, k in enumerate(KINDS)}
-    kinds: dict[str, dict[str, int]] = {}
-    for w in sorted(windows, key=lambda w: order.get(w.kind, len(order))):
-        k = kinds.setdefault(w.kind, {"train": 0, "held_out": 0})
-        k["held_out" if w.held_out else "train"] += 1
-    return kinds
+    return {"cpu_cores": os.cpu_count(), "jobs": config.jobs, "torch_threads": config.threads,
+            "processor": platform.machine(), "python": platform.python_version(), "numpy": np.__version__,
+            "torch": torch.__version__}
 
 
 def _plain(o):
@@ -410,36 +530,39 @@ def _plain(o):
 
 # --------------------------------------------------------------------------- shipping the critics
 
-#: The package folder of the critics that `stlkit demo` uses.
+#: The package folder of the critics that `stlkit demo` and `stlkit simulate --critic shipped` use.
 SHIPPED = Path(__file__).parent / "critics"
 SHIPPED_FILES = ("critic.pt", "config.json", "metrics.csv")
 
 
 def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) -> list[Path]:
-    """Copy each phase's final critic, config and metrics from an experiment folder into `dest/<rule>/`,
-    and what the demo needs to rebuild the held-out windows into `dest/experiment.json`.
+    """Copy the shipped seed's final critics, configs and metrics from an experiment folder into
+    `dest/<rule>/`, and into `dest/experiment.json` the learned planner (its base, horizon and the
+    weight chosen for that seed) and what the demo needs to rebuild held-out windows.
 
     The weights are stored in half precision (float16): a third of a megabyte less per critic, and
     V changes by less than a part in a thousand (torch casts them back when they are loaded).
     """
+    from stlkit.errors import UsageError
+    from stlkit.planner.plan import RULEBOOK_HORIZON
+
     results = Path(run_dir) / "results.json"
     if not results.exists():
-        from stlkit.errors import UsageError
-
         raise UsageError(f"{run_dir}: no results.json; run the experiment to its end before shipping its critics")
     r = json.loads(results.read_text())
+    seed = str(r["shipped_seed"])
     Path(dest).mkdir(parents=True, exist_ok=True)
-    meta = {k: r["config"][k] for k in ("scenarios", "steps", "seed")}
-    meta.update(highd=bool(r["config"].get("highd")), critic_weight=r["critic_weight"]["chosen"],
-                held_out_indices=r["scenarios"]["held_out_indices"], targets=r["targets"])
+    c = r["config"]
+    meta = {"scenarios": c["scenarios"], "held_out": c["held_out"], "seed": c["seed"], "steps": c["steps"],
+            "training_seed": int(seed), "highd": bool(c.get("highd")), "critic_weight": r["seeds"][seed]["weight"],
+            "planner": {"base": REFERENCE, "rulebook": True, "horizon": RULEBOOK_HORIZON},
+            "target": c["target"], "targets": r["targets"]}
     write_text(Path(dest) / "experiment.json", json.dumps(meta, indent=1) + "\n")
     written = [Path(dest) / "experiment.json"]
     for rule in phases:  # a loop over the three critics
-        src, dst = Path(run_dir) / "critics" / rule, Path(dest) / rule
+        src, dst = Path(run_dir) / "seeds" / seed / "critics" / rule, Path(dest) / rule
         missing = [f for f in SHIPPED_FILES if not (src / f).exists()]
         if missing:
-            from stlkit.errors import UsageError
-
             raise UsageError(f"{src}: no finished training phase to ship (missing {', '.join(missing)})")
         dst.mkdir(parents=True, exist_ok=True)
         for name in SHIPPED_FILES[1:]:

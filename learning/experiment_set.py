@@ -14,7 +14,7 @@ kind                      share  generator options                              
 ``slow_left``             15 %   the left lane a queue at 6–20 m/s                    R_I2
 ========================  =====  ===================================================  ======
 
-The held-out 20 % are drawn per kind, so both parts have the same mix. Window i depends only on
+The held-out share (20 % by default; the experiment holds out half) is drawn per kind, so both parts have the same mix. Window i depends only on
 (seed, i): the demo builds a few held-out windows without generating the other ninety-odd.
 
 The sign. It stands at a random x in 100–350 m as in the paper, but never so close to the ego's
@@ -23,8 +23,8 @@ section) has already begun or starts within 30 m: an ego that starts in the left
 zone breaks R_I6 at its first sample whatever it does, and such episodes would measure nothing.
 
 With real highD recordings (`from_recordings`), windows are cut in turn from every driving
-direction of every recording; training windows from the first 80 % of a recording's time and
-held-out windows from the last 20 %, so that the two never overlap.
+direction of every recording; training windows from the first part of a recording's time (80 % by
+default) and held-out windows from the rest, so that the two never overlap.
 """
 
 from __future__ import annotations
@@ -82,8 +82,9 @@ class ScenarioSet:
         return [s for _, s in self.part(True)]
 
 
-def plan_windows(count: int, seed: int, kinds: dict[str, float] | None = KINDS) -> list[Window]:
-    """The kind and the split of each of `count` windows, from the seed alone (kinds=None: all "highd")."""
+def plan_windows(count: int, seed: int, kinds: dict[str, float] | None = KINDS, held_out: float = HELD_OUT) -> list[Window]:
+    """The kind and the split of each of `count` windows, from the seed alone (kinds=None: all "highd");
+    a share `held_out` of each kind is held out."""
     if not (isinstance(count, int) and count >= 2):
         raise UsageError(f"a scenario set needs at least 2 windows (one to train on, one held out), got {count!r}")
     rng = np.random.default_rng([seed, 0])
@@ -95,7 +96,7 @@ def plan_windows(count: int, seed: int, kinds: dict[str, float] | None = KINDS) 
     held = np.zeros(count, dtype=bool)
     for k in range(len(names)):  # a loop over kinds: the held-out share of each
         members = np.flatnonzero(kind == k)
-        held[rng.permutation(members)[:round(HELD_OUT * len(members))]] = True
+        held[rng.permutation(members)[:round(held_out * len(members))]] = True
     if held.all() or not held.any():  # tiny sets: keep one window on each side
         held[:] = False
         held[-1] = True
@@ -145,9 +146,9 @@ def cut_window(recording: Scenario, rng: np.random.Generator, **source) -> Train
 
 
 def generated(count: int = 100, seed: int = 0, only: Callable[[Window], bool] | None = None,
-              progress: Callable[[int], None] | None = None) -> ScenarioSet:
+              progress: Callable[[int], None] | None = None, held_out: float = HELD_OUT) -> ScenarioSet:
     """`count` generated windows (or only those that `only` accepts, e.g. a few held-out ones)."""
-    windows = [w for w in plan_windows(count, seed) if only is None or only(w)]
+    windows = [w for w in plan_windows(count, seed, held_out=held_out) if only is None or only(w)]
     scenarios = []
     for w in windows:  # a loop over windows: each is one short recording
         scenarios.append(build_generated(w))
@@ -157,25 +158,26 @@ def generated(count: int = 100, seed: int = 0, only: Callable[[Window], bool] | 
 
 
 def from_recordings(recordings: Sequence[Scenario], count: int = 100, seed: int = 0,
-                    progress: Callable[[int], None] | None = None) -> ScenarioSet:
+                    progress: Callable[[int], None] | None = None, held_out: float = HELD_OUT) -> ScenarioSet:
     """`count` windows cut in turn from the given driving directions (e.g. real highD recordings)."""
     recordings = [replace(r, traffic=resample(r.traffic, DT)) for r in recordings if r.traffic.num_vehicles]
     if not recordings:
         raise UsageError("the recordings hold no vehicles")
-    windows = plan_windows(count, seed, kinds=None)
+    windows = plan_windows(count, seed, kinds=None, held_out=held_out)
     scenarios = []
     for w in windows:  # a loop over windows
         k = w.index % len(recordings)
         rec = recordings[k]
         T = rec.traffic.num_samples
-        split = int(round((1.0 - HELD_OUT) * T))
+        split = int(round((1.0 - held_out) * T))
         t0, t1 = (split, T) if w.held_out else (0, split)
         part = Scenario(rec.road, cut(rec.traffic, t0, t1), rec.source)
         try:
             s = cut_window(part, np.random.default_rng([w.seed, 1]), kind=w.kind, recording_index=k)
         except TraceError as err:
             raise TraceError(f"recording {k} ({rec.source.get('direction', '?')}): the "
-                             f"{'last 20' if w.held_out else 'first 80'} % of its time: {err}") from None
+                             f"{'last' if w.held_out else 'first'} {100 * (held_out if w.held_out else 1 - held_out):.0f} % "
+                             f"of its time: {err}") from None
         scenarios.append(replace(s, t0=s.t0 + t0))
         if progress:
             progress(1)

@@ -165,7 +165,8 @@ def training_seeds(meta: dict) -> set[int]:
     """The recording seeds of the training windows of the experiment in `meta` (the shipped experiment.json)."""
     if meta.get("highd"):
         return set()
-    return {w.seed for w in plan_windows(int(meta["scenarios"]), int(meta["seed"])) if not w.held_out}
+    windows = plan_windows(int(meta["scenarios"]), int(meta["seed"]), held_out=float(meta.get("held_out", HELD_OUT)))
+    return {w.seed for w in windows if not w.held_out}
 
 
 def truck_family(zones: Sequence[float] = TRUCK_ZONES) -> list[tuple[str, TrainingScenario]]:

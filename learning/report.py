@@ -9,154 +9,173 @@ from pathlib import Path
 
 from stlkit.traffic.files import write_text
 
-STATUS = {"returned": "returned", "stayed": "never left it", "not_back": "not back by the sign",
-          "no_sign": "sign not reached"}
 RULE_NAMES = {"R_G1": "safe distance", "R_I6": "no overtaking: rightmost lane", "R_I2": "not faster than the left"}
-
-
-def _ci(pair, pct: bool = False, digits: int = 3) -> str:
-    if pair is None or pair[0] is None:
-        return "–"
-    if pct:
-        return f"[{100 * pair[0]:.0f}, {100 * pair[1]:.0f}] %"
-    return f"[{pair[0]:+.{digits}f}, {pair[1]:+.{digits}f}]"
+OUTCOME_NAMES = {**RULE_NAMES, "ego_at_fault": "ego-at-fault collisions", "goal": "goal reached"}
 
 
 def _num(v, fmt: str = "{:.3f}") -> str:
     return "–" if v is None else fmt.format(v)
 
 
+def _share(x: dict) -> str:
+    lo, hi = x["wilson"]
+    if x["n"] == 0:
+        return "–"
+    return f"{x['k']} / {x['n']} ({100 * x['share']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}])"
+
+
+def _pp(v) -> str:
+    return "–" if v is None else f"{100 * v:+.1f}"
+
+
 def _minutes(seconds) -> str:
     return "–" if seconds is None else f"{seconds / 60:.1f} min"
 
 
+def command(c: dict) -> str:
+    """The command line that reproduces the run."""
+    parts = [f"stlkit experiment --out DIR --scenarios {c['scenarios']} --members {c['members']} "
+             f"--truck-members {c['truck_members']} "
+             f"--steps {c['steps']} --seed {c['seed']} --seeds {','.join(map(str, c['seeds']))} --jobs {c['jobs']}"]
+    if c.get("highd"):
+        parts.append(f"--highd {Path(c['highd']).name}")
+    return " ".join(parts)
+
+
 def markdown(r: dict, figures: str = "figures") -> str:
-    """The page: set-up, training, held-out comparison, truck and sign, heatmaps, targets."""
-    c, sc, ev = r["config"], r["scenarios"], r["evaluation"]
-    s = ev["summary"]
-    planners = list(s)
-    n = s[planners[0]]["episodes"]
+    """The page: set-up, targets, the comparison, foresight, truck and sign, training, heatmaps, times."""
+    c, s = r["config"], r["summary"]
+    seeds = s["seeds"]
     lines = ["# Experiment results", ""]
     source = f"real highD recordings (`{Path(c['highd']).name}`)" if c.get("highd") else "generated highD-format traffic"
-    lines += [f"Seed {c['seed']}; {sc['count']} windows of 40 s of {source}, each with a no-overtaking sign at "
-              f"a random x in 100–350 m; {sc['train']} to train on, {sc['held_out']} held out. "
-              f"{c['steps']} environment steps per training phase. Reproduce with "
-              f"`stlkit experiment --out DIR --scenarios {c['scenarios']} --steps {c['steps']} --seed {c['seed']}"
-              + (f" --highd {Path(c['highd']).name}" if c.get("highd") else "") + "`.", ""]
-    if c["steps"] < 20000:
-        lines += [f"**Smaller than the paper's set-up:** {c['steps']} steps per phase instead of 20 000, to fit the "
-                  "time available on the two-core machine; the numbers below are those of this run.", ""]
-    lines += ["| kind of window | train | held out |", "|---|---|---|"]
-    lines += [f"| {k} | {v['train']} | {v['held_out']} |" for k, v in sc["kinds"].items()]
+    lines += [f"{s['episodes']} held-out episodes, the same for every planner and seed: {source} windows of 40 s "
+              "with a no-overtaking sign, and the scenario families that need foresight. "
+              f"{len(seeds)} training seeds ({', '.join(seeds)}), {c['steps']} environment steps per critic, critic "
+              f"target `{c['target']}`. Reproduce with `{command(c)}`.", ""]
+    lines += ["| kind of episode | train | held out |", "|---|---|---|"]
+    lines += [f"| {k} | {v['train']} | {v['held_out']} |" for k, v in r["cases"].items()]
     lines += [""]
 
     lines += ["## Targets", "", "| target | met | numbers |", "|---|---|---|"]
     lines += [f"| {t['target']} | {'yes' if t['met'] else '**no**'} | {t['detail']} |" for t in r["targets"]]
     lines += [""]
 
-    lines += ["## Training", "",
-              "| phase | updates | explained variance (last) | (mean of last 10 %) | episode reward mean (last) "
-              "| steps/s | wall time |", "|---|---|---|---|---|---|---|"]
-    for rule, t in r["training"].items():
-        lines.append(f"| {rule} | {t['updates']} | {_num(t['final_explained_variance'])} | "
-                     f"{_num(t['late_explained_variance'])} | {_num(t['final_episode_reward_mean'], '{:.1f}')} | "
-                     f"{_num(t['steps_per_second'], '{:.1f}')} | {_minutes(t['wall_s'])} |")
-    lines += ["", f"![explained variance]({figures}/explained_variance.png)", "",
-              f"![episode reward mean]({figures}/episode_reward_mean.png)", ""]
+    lines += ["## The planners", "",
+              "- **baseline**: today's planner, standard costs plus the immediate rule cost, 2 s horizon;",
+              "- **rulebook**: the same, choosing by the rule book first (R_G1 > R_I6 > R_I2), 3 s horizon — the "
+              "reference every comparison below is made with;",
+              "- **keep_right**: the baseline with a keep-right cost;",
+              "- **oracle**: the rule-book planner with an 8 s horizon; it labels the episodes that need foresight;",
+              "- **learned**: the rule-book planner (3 s) plus the three critics, each as a cost −w·V, w chosen per "
+              "seed on training cases only (w = 0, no critic, allowed): the fewest ego-at-fault collisions, then the "
+              "fewest episodes breaking R_G1, R_I6, R_I2, then the fewest goals missed, then the smallest w.", "",
+              "Chosen weights: " + ", ".join(f"seed {k}: {v:g}" for k, v in s["weights"].items()) + ".", ""]
 
-    cw = r["critic_weight"]
-    lines += ["## The learned planner", "",
-              "The baseline planner (standard costs and the immediate rule cost of R_G1, R_I6 and R_I2) plus the "
-              f"three critics, each as a cost −w·V. The weight w = **{cw['chosen']:g}** was chosen on the "
-              f"{sc['train']} training windows, driven from their own starts (the held-out windows played no "
-              "part): the fewest collisions, then the fewest episodes breaking R_G1, R_I6, R_I2, in the rule "
-              "book's order, then the smallest weight. The critics trained with w = "
-              + ", ".join(sorted({_num(t.get("trained_weight"), "{:g}") for t in r["training"].values()})) + ".", "",
-              "| w on the training windows | collisions | R_G1 broken | R_I6 broken | R_I2 broken |",
-              "|---|---|---|---|---|"]
-    for w, counts in cw["on_training_windows"].items():
-        label = "0 (baseline)" if float(w) == 0 else (f"**{float(w):g}**" if float(w) == cw["chosen"] else f"{float(w):g}")
-        lines.append(f"| {label} | {counts['collisions']} | {counts['R_G1']} | {counts['R_I6']} | {counts['R_I2']} |")
+    lines += ["## Every planner on the held-out episodes", "",
+              "Episodes broken or ended, k / n (share [Wilson 95 %]).", "",
+              "| planner | R_G1 | R_I6 | R_I2 | ego-at-fault collisions | other collisions | goal reached |",
+              "|---|---|---|---|---|---|---|"]
+    for name, x in s["planners"].items():
+        lines.append(f"| {name} | " + " | ".join(_share(x[o]) for o in ("R_G1", "R_I6", "R_I2", "ego_at_fault",
+                                                                          "other_collisions", "goal")) + " |")
     lines += [""]
 
-    lines += ["## Held-out episodes", "",
-              f"{n} held-out windows, each driven by both planners from the same start; every episode judged by "
-              "`stlkit.traffic.monitor.check` (what `stlkit check` says on the episode file). Intervals: percentile "
-              "bootstrap, 95 %, over episodes.", "",
-              "| rule | planner | episodes violating | share [95 % CI] | mean min robustness [95 % CI] "
-              "| mean time broken [s] |", "|---|---|---|---|---|---|"]
-    for rule in s[planners[0]]["rules"]:
-        for p in planners:
-            x = s[p]["rules"][rule]
-            lines.append(f"| {rule} ({RULE_NAMES.get(rule, '')}) | {p} | {x['violations']} / {n} | "
-                         f"{100 * x['violation_share']:.0f} % {_ci(x['violation_share_ci'], pct=True)} | "
-                         f"{x['mean_min_robustness']:+.4f} {_ci(x['mean_min_robustness_ci'], digits=4)} | "
-                         f"{_num(x.get('mean_violation_s'), '{:.1f}')} |")
-    lines += ["", "| planner | collisions | goal reached | mean time to goal [s] | endings | R_I6: back in the "
-                  "rightmost lane before the sign |", "|---|---|---|---|---|---|"]
-    for p in planners:
-        x = s[p]
-        b = x["R_I6_back_in_lane"]
-        back = (f"returned {b['returned']} times, on average {_num(b['returned_mean_m'], '{:.1f}')} m before "
-                f"{_ci(b['returned_ci'], digits=1)}; stayed {b['stayed']}, not back {b['not_back']}, "
-                f"sign not reached {b['no_sign']}")
-        endings = ", ".join(f"{k} {v}" for k, v in x["terminations"].items())
-        lines.append(f"| {p} | {x['collisions']} {_ci(x['collision_share_ci'], pct=True)} | {x['goal_reached']} / {n} | "
-                     f"{_num(x['mean_time_to_goal_s'], '{:.1f}')} {_ci(x['mean_time_to_goal_ci'], digits=1)} | "
-                     f"{endings} | {back} |")
-    lines += ["", "*R_I6, back in the rightmost lane*: \"returned\" counts the episodes in which the ego left lane "
-                  "0 and was back in it for good before the sign (with how far before it, on average), \"stayed\" "
-                  "those in which it never left it, \"not back\" those in which it passed the sign outside it, "
-                  "\"sign not reached\" those that ended first."]
-    cmp = ev.get("comparison")
-    if cmp:
-        order = " > ".join("=".join(rank) for rank in cmp["order"])
-        lines += ["", f"Rule-book comparison ({cmp['rulebook']}: {order}), learned against baseline, episode by "
-                      f"episode: **better {cmp['better']}, equal {cmp['equal']}, worse {cmp['worse']}**.", ""]
+    lines += ["## Learned against the rule-book baseline, paired", "",
+              "b: episodes the learned planner breaks (or, for the goal, reaches) and the rule-book baseline does "
+              "not; c: the other way round. Exact McNemar p; the difference of shares, learned − rule-book, in "
+              "percentage points with a 95 % bootstrap interval over episodes within seeds.", "",
+              "| outcome | learned | rule-book | b | c | McNemar p | difference [95 %] | per seed (learned vs rule-book) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for o, v in s["comparison"].items():
+        p = v["pooled"]
+        seeds_text = "; ".join(f"{k}: {x['learned']} vs {x['reference']} (p {x['mcnemar_p']:.2g})"
+                               for k, x in v["per_seed"].items())
+        lines.append(f"| {OUTCOME_NAMES[o]} | {p['learned']} / {p['n']} | {p['reference']} / {p['n']} | {p['b']} | "
+                     f"{p['c']} | {p['mcnemar_p']:.3g} | {_pp(p['difference'])} [{_pp(p['difference_ci'][0])}, "
+                     f"{_pp(p['difference_ci'][1])}] | {seeds_text} |")
+    sp = s["comparison"]["R_I6"]["spread"]
+    lines += ["", f"Spread of the learned planner's R_I6 violations across seeds: mean {sp['mean']:.1f}, sd "
+                  f"{sp['sd']:.1f}, from {sp['min']} to {sp['max']} of {s['episodes']}.", ""]
+    lines += ["Against the other baselines (pooled over seeds, learned vs baseline, McNemar p):", "",
+              "| baseline | R_G1 | R_I6 | R_I2 |", "|---|---|---|---|"]
+    for name, rules in s["against_other_baselines"].items():
+        lines.append(f"| {name} | " + " | ".join(
+            f"{v['pooled']['learned']} vs {v['pooled']['reference']} (p {v['pooled']['mcnemar_p']:.2g})"
+            for v in rules.values()) + " |")
+    lines += [""]
 
-    t = r.get("truck_and_sign")
-    if t:
-        lines += ["## Truck and sign", "",
-                  "The hand-built scenario the baseline cannot handle: the ego beside a 22 m truck at 20 m/s, the "
-                  "no-overtaking zone 60 m ahead.", "",
-                  "| planner | ending | R_I6 robustness | R_I6 broken for | R_G1 | R_I2 | back in the rightmost lane |",
-                  "|---|---|---|---|---|---|---|"]
-        for p, e in t.items():
-            back = STATUS[e["lane_status"]] + (f", {e['back_in_lane']:.1f} m before the sign"
-                                               if e["back_in_lane"] is not None else "")
-            lines.append(f"| {p} | {e['termination']} after {e['duration']:.1f} s | {e['robustness']['R_I6']:+.4f} | "
-                         f"{e['violation_s']['R_I6']:.1f} s | {e['robustness']['R_G1']:+.4f} | "
-                         f"{e['robustness']['R_I2']:+.4f} | {back} |")
-        lines += ["", f"![truck and sign]({figures}/truck_and_sign.png)", ""]
+    lines += ["## Episodes that need foresight", "",
+              "Those the oracle (8 s) keeps and the rule-book baseline (3 s) breaks; the rule-book baseline keeps "
+              "none of them by construction.", "",
+              "| rule | episodes | of which kinds | learned keeps (all seeds) | per seed |", "|---|---|---|---|---|"]
+    for rule, v in s["foresight_required"].items():
+        kinds = ", ".join(f"{k} {n}" for k, n in v["kinds"].items()) or "–"
+        per = ", ".join(f"{k}: {n}" for k, n in v["learned_kept_per_seed"].items())
+        lines.append(f"| {rule} | {v['episodes']} | {kinds} | {_share(v['learned_kept'])} | {per} |")
+    lines += [""]
+
+    lines += ["## By kind of episode", "", "Episodes broken (the rule of the row's kind first), per planner; the "
+              "learned planner's count is the mean over seeds.", ""]
+    kinds = list(s["by_kind"])
+    names = list(next(iter(s["by_kind"].values()))["planners"]) if kinds else []
+    lines += ["| kind | n | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    for k in kinds:
+        row = s["by_kind"][k]
+        cells = [" / ".join(_num(row["planners"][n][o], "{:g}") for o in ("R_G1", "R_I6", "R_I2", "ego_at_fault"))
+                 for n in names]
+        lines.append(f"| {k} | {row['episodes']} | " + " | ".join(cells) + " |")
+    lines += ["", "Each cell: R_G1 / R_I6 / R_I2 broken / ego-at-fault collisions.", ""]
+
+    lines += ["## Foresight", "",
+              "ROC AUC, for every planning instant t of the rule-book baseline's held-out episodes, of the critic's "
+              "−V(s_t) and of the baseline's immediate rule cost, for \"the rule is broken in (t + 3 s, t + 8 s]\" "
+              "(`stlkit.learning.foresight`). Windows and families apart.", "",
+              "| part | rule | critic AUC, mean of seeds | per seed | baseline AUC | positives per seed |",
+              "|---|---|---|---|---|---|"]
+    for part, rules in s["foresight"].items():
+        for rule, f in rules.items():
+            lines.append(f"| {part} | {rule} | {_num(f['critic_auc_mean'])} | "
+                         + ", ".join(_num(a) for a in f["critic_auc_per_seed"])
+                         + f" | {_num(f['baseline_auc_mean'])} | {', '.join(str(p) for p in f['positives'])} |")
+    lines += [""]
+
+    lines += ["## Truck and sign", "",
+              "The hand-built scenario: the ego beside a 22 m truck at 20 m/s, the no-overtaking zone 60 m ahead.", "",
+              "| seed | " + " | ".join(next(iter(s["truck_and_sign"].values()))) + " |",
+              "|---|" + "---|" * len(next(iter(s["truck_and_sign"].values())))]
+    for seed, runs in s["truck_and_sign"].items():
+        lines.append(f"| {seed} | " + " | ".join(f"{'kept' if v['kept'] else 'broken'} ({v['R_I6']:+.3f})"
+                                                 for v in runs.values()) + " |")
+    lines += ["", f"![truck and sign]({figures}/truck_and_sign.png)", ""]
+
+    lines += ["## Training", "", "| seed | phase | updates | explained variance (last 10 %) | steps/s | wall time |",
+              "|---|---|---|---|---|---|"]
+    for seed, v in r["seeds"].items():
+        for rule, t in v["training"].items():
+            lines.append(f"| {seed} | {rule} | {t['updates']} | {_num(t['late_explained_variance'])} | "
+                         f"{_num(t['steps_per_second'], '{:.0f}')} | {_minutes(t['wall_s'])} |")
+    lines += [""]
 
     lines += ["## Heatmaps", "",
-              "The ego at every cell of the road grid, heading along the road at 25 m/s, its goal 200 m ahead in "
-              "its lane; top: the critic's value V, bottom: the rule body's robustness at that instant (what the "
-              "baseline's rule cost sees). Yellow is high, purple low.", ""]
+              f"The critics of seed {r['shipped_seed']} (those shipped). The ego at every cell of the road grid, "
+              "heading along the road at 25 m/s; top: the critic's value V, bottom: the rule body's robustness at "
+              "that instant. Yellow is high, purple low.", ""]
     for rule, h in r["heatmaps"].items():
-        lines += [f"### {rule}", "", f"![{rule} heatmap]({figures}/{h['file']})", ""]
-        if "fall" in h:
-            f = h["fall"]
-            lane_text = "; ".join(f"lane {k}: " + ("never" if v["before_sign_m"] is None else
-                                                   f"{v['before_sign_m']:.0f} m before the sign")
-                                  for k, v in f["lanes"].items())
-            lines += [f"Where V starts to fall (by more than {100 * f['threshold']:.0f} % of the left lane's drop of "
-                      f"{f['left_lane_drop']:.2f} from its level far before the sign): {lane_text}. The zone, and "
-                      "with it the robustness, begins 50 m before the sign. The critic's state sees a sign at most "
-                      "100 m ahead, so no fall can begin earlier than that.", ""]
-        else:
-            lines += [f"{h['traffic']['vehicles']} vehicles in view, {h['traffic']['lanes']} lanes. "
-                      f"V in [{h['value_range'][0]:.1f}, {h['value_range'][1]:.1f}], "
-                      f"ρ in [{h['robustness_range'][0]:+.3f}, {h['robustness_range'][1]:+.3f}].", ""]
+        lines += [f"### {rule}", "", f"![{rule} heatmap]({figures}/{h['file']})", "",
+                  f"V in [{h['value_range'][0]:.2f}, {h['value_range'][1]:.2f}], ρ in "
+                  f"[{h['robustness_range'][0]:+.3f}, {h['robustness_range'][1]:+.3f}].", ""]
 
     tm, m = r["timings"], r.get("machine", {})
     lines += ["## Wall times", ""]
     if m:
-        lines += [f"On {m['cpu_cores']} CPU cores ({m['processor']}), torch {m['torch']} on {m['torch_threads']} "
-                  f"thread(s), numpy {m['numpy']}, Python {m['python']}; a phase kept from an earlier run of the "
-                  "same command keeps its measured training time.", ""]
+        lines += [f"On {m['cpu_cores']} CPU cores ({m['processor']}), {m['jobs']} process(es), torch {m['torch']} on "
+                  f"{m['torch_threads']} thread(s) each, numpy {m['numpy']}, Python {m['python']}. A stage kept from "
+                  "an earlier run of the same command is not timed again.", ""]
     lines += ["| step | time |", "|---|---|"]
     lines += [f"| {k.removesuffix('_s').replace('_', ' ')} | {_minutes(v)} |" for k, v in tm.items()]
+    lines += ["", "| seed | " + " | ".join(next(iter(s["wall_s"].values()))) + " |",
+              "|---|" + "---|" * len(next(iter(s["wall_s"].values())))]
+    lines += [f"| {k} | " + " | ".join(_minutes(x) for x in v.values()) + " |" for k, v in s["wall_s"].items()]
     lines += [""]
     return "\n".join(lines)
 

@@ -3,8 +3,9 @@
 1. generates a 40 s highD-format recording and writes its three files;
 2. checks every vehicle of it against the interstate rules, with a no-overtaking sign, and lists the
    worst offenders with what caused each violation (`stlkit check --explain`);
-3. drives the baseline and the learned planner (the critics shipped in the package) on the
-   scenarios that were held out of their training, and compares them rule by rule;
+3. drives today's baseline and the learned planner (the critics shipped in the package on the
+   rule-book planner, as the experiment built it) on windows that were held out of their
+   training, and compares them rule by rule;
 4. writes the critics' heatmaps and the truck-and-sign picture.
 """
 
@@ -15,8 +16,8 @@ EXTRA, REQUIRES = "learning", ("torch", "gymnasium")  # the install extra the co
 def add_arguments(p) -> None:
     p.add_argument("--out", metavar="DIR", default="out/demo", help="output folder (default: out/demo)")
     p.add_argument("--episodes", type=int, default=20, metavar="N",
-                   help="held-out scenarios to drive with each planner (default 20: all those of the experiment "
-                        "the critics come from, so the comparison is the one of its results)")
+                   help="held-out windows of the experiment the critics come from to drive with each planner "
+                        "(default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the generated recording (default 0)")
 
 
@@ -104,17 +105,19 @@ def _check(path) -> None:
 
 def _held_out(meta: dict, count: int) -> list:
     """The first `count` windows that the shipped critics' experiment (`meta`) held out of training."""
-    from stlkit.learning.experiment_set import generated
+    from stlkit.learning.experiment_set import generated, plan_windows
 
     if count == 0:
         return []
     if meta["highd"]:  # critics trained on real recordings have seen no generated window
         seed, total, chosen = OTHER_SEED, max(count, 2), set(range(count))
     else:
-        seed, total, chosen = meta["seed"], meta["scenarios"], set(meta["held_out_indices"][:count])
+        seed, total = meta["seed"], meta["scenarios"]
+        chosen = {w.index for w in plan_windows(total, seed, held_out=meta["held_out"]) if w.held_out}
+        chosen = set(sorted(chosen)[:count])
     print(f"\n== 3. Baseline and learned planner (critics as -{meta['critic_weight']:g}·V) on {len(chosen)} "
-          f"held-out scenarios (seed {seed}, of {total} windows)")
-    sset = generated(total, seed, only=lambda w: w.index in chosen)
+          f"held-out windows (seed {seed}, of {total} windows)")
+    sset = generated(total, seed, only=lambda w: w.index in chosen, held_out=meta.get("held_out", 0.2))
     return list(zip(sset.windows, sset.scenarios))
 
 

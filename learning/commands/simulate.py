@@ -7,8 +7,9 @@ the vehicles, the ego's path and the candidate fan at a few replanning steps) an
 
 The ego is added to the recording at a drawn start (the seed's), or takes over a recorded vehicle
 (`--replace ID`), so that a situation built by hand and written as a recording can be driven as it
-is; `--reactive` lets the other vehicles react to it; `--critic shipped` adds the critics that ship
-in the package, as the experiment's learned planner does.
+is; `--reactive` lets the other vehicles react to it; `--critic shipped` drives the experiment's
+learned planner: the critics that ship in the package with its weight, on its base planner (the
+rule book first, with its horizon, unless --horizon says otherwise).
 """
 
 HELP = "drive an ego through a recording with the baseline planner (and trained critics); write the episode, a summary and a picture"
@@ -22,8 +23,9 @@ def add_arguments(p) -> None:
     p.add_argument("--critic", action="append", metavar="RUN_DIR[:WEIGHT]", default=[],
                    help="add a trained critic's value V to the cost as -WEIGHT*V (repeatable); a training run "
                         "folder or its critic.pt; WEIGHT defaults to the one the critic was trained with; "
-                        "'shipped' adds the critics shipped in the package with the experiment's weight, as "
-                        "its learned planner (shipped:WEIGHT for another weight)")
+                        "'shipped' drives the experiment's learned planner: the shipped critics with the "
+                        "experiment's weight on its planner (the rule book first, a 3 s horizon, unless --horizon "
+                        "is given); shipped:WEIGHT for another weight")
     p.add_argument("--seed", type=int, default=0, help="seed of the scenario, start, goal and sign (default 0)")
     p.add_argument("--out", metavar="DIR", default="simulation", help="output folder (default: simulation)")
     p.add_argument("--animate", action="store_true", help="also write an animated GIF (needs pillow)")
@@ -93,6 +95,16 @@ def _shipped(spec: str, weight: float | None) -> list:
     return [(critic, weight) for critic in load_critics(folders).values()]
 
 
+def _shipped_planner() -> dict:
+    """The planner the shipped critics were trained and chosen with: {"rulebook": bool, "horizon": [s]}."""
+    import json
+
+    from stlkit.learning.experiment import SHIPPED
+
+    meta = json.loads((SHIPPED / "experiment.json").read_text())
+    return meta.get("planner", {"rulebook": False, "horizon": 2.0})
+
+
 def _planner_config(args):
     """The planner's configuration from --level and --horizon; a bad horizon is a UsageError."""
     import math
@@ -160,8 +172,14 @@ def run(args) -> int:
         raise UsageError(f"{path}: the recording holds no vehicles")
 
     critics = [c for spec in args.critic for c in _critics(spec)]
+    rulebook = args.rulebook
+    if any(spec.split(":")[0] == "shipped" for spec in args.critic):  # the learned planner as the experiment built it
+        base = _shipped_planner()
+        rulebook = rulebook or base["rulebook"]
+        if args.horizon is None:
+            config = replace(config, horizon=float(base["horizon"]))
     _check_critic_reach(critics, config)
-    planner = baseline(config, rulebook_mode=args.rulebook, critics=critics)
+    planner = baseline(config, rulebook_mode=rulebook, critics=critics)
     env_config = EnvConfig(time_limit=args.time_limit, traffic="reactive" if args.reactive else "replay")
     if args.replace is not None:
         scenarios = [_replaced(scenarios, _vehicle_id(args.replace), path, env_config, config)]
@@ -241,7 +259,8 @@ def _summary(env, info, path, args, fans) -> dict:
     tally = count(info["collisions"])
     return {"recording": str(path), "direction": source.get("direction"),
             "scenario": source.get("scenario_index"), "seed": args.seed, "planner": args.planner,
-            "traffic": env.config.traffic, "horizon_s": env.planner.config.horizon, "replaced": replaced,
+            "traffic": env.config.traffic, "horizon_s": env.planner.config.horizon,
+            "rulebook": env.planner.rulebook_mode, "replaced": replaced,
             "ego_id": env.ego_id, "start": start, "goal_x": round(setup.goal_x, 3),
             "signs": [{"kind": s.kind, "x": round(s.x, 3)} for s in env.scenario.road.signs],
             "steps": len(fans), "duration_s": round((n - 1) * dt, 6), "termination": info["termination"],

@@ -10,73 +10,65 @@ from stlkit.learning.evaluation import Episode, back_in_rightmost_lane, bootstra
 from stlkit.learning.experiment_set import LEAD, build_generated, plan_windows
 from stlkit.traffic.world import Road
 
-FIGURES = ("explained_variance.png", "episode_reward_mean.png", "heatmap_R_I2.png", "heatmap_R_I6.png",
-           "heatmap_R_G1.png", "truck_and_sign.png")
+FIGURES = ("heatmap_R_I2.png", "heatmap_R_I6.png", "heatmap_R_G1.png", "truck_and_sign.png")
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    """Four windows, one rollout of training per phase: every step of the experiment, in seconds."""
+    """Four windows, two cases of each family, two seeds, one rollout of training per phase: every
+    stage of the experiment, in about a minute."""
     from stlkit.learning.experiment import ExperimentConfig, run
 
     out = tmp_path_factory.mktemp("experiment")
+    config = ExperimentConfig(out=out, scenarios=4, members=2, truck_members=2, steps=256, seed=3, seeds=(0, 1),
+                              weights=(0.0, 3.0), selection=3)
     lines = []
-    results = run(ExperimentConfig(out=out, scenarios=4, steps=256, seed=3), log=lines.append)
-    return out, results, lines
+    results = run(config, log=lines.append)
+    return out, config, results, lines
 
 
 @pytest.mark.slow
 def test_tiny_experiment_writes_results_and_figures(tiny):
-    out, results, lines = tiny
+    out, config, results, lines = tiny
     on_disk = json.loads((out / "results.json").read_text())
     assert on_disk == results
-    assert set(results) >= {"config", "scenarios", "training", "evaluation", "truck_and_sign", "heatmaps", "targets",
+    assert set(results) >= {"config", "cases", "summary", "targets", "seeds", "baselines", "learned", "heatmaps",
                             "timings"}
-    assert results["scenarios"]["train"] + results["scenarios"]["held_out"] == 4
-    assert set(results["training"]) == {"R_I2", "R_I6", "R_G1"}
-    n = results["scenarios"]["held_out"]
-    for planner in ("baseline", "learned"):
-        s = results["evaluation"]["summary"][planner]
-        assert s["episodes"] == n
-        for rule in ("R_G1", "R_I6", "R_I2"):
-            assert set(s["rules"][rule]) == {"violations", "violation_share", "violation_share_ci",
-                                             "mean_min_robustness", "mean_min_robustness_ci", "mean_violation_s"}
-        assert {"collisions", "goal_reached", "mean_time_to_goal_s", "R_I6_back_in_lane"} <= set(s)
-    c = results["evaluation"]["comparison"]
-    assert c["better"] + c["equal"] + c["worse"] == n
+    n = results["summary"]["episodes"]
+    assert n == sum(v["held_out"] for v in results["cases"].values()) == 2 + 6  # half the windows, one per family
+    for name in ("baseline", "rulebook", "keep_right", "oracle"):
+        assert [e["case"] for e in results["baselines"][name]] == [e["case"] for e in results["learned"]["0"]]
+    for s in ("0", "1"):
+        seed = results["seeds"][s]
+        assert seed["weight"] in (0.0, 3.0) and set(seed["selection"]) == {"0.0", "3.0"}
+        assert set(seed["training"]) == {"R_I2", "R_I6", "R_G1"}
+        assert (out / "seeds" / s / "critics" / "R_I6" / "critic.pt").exists()
+    i6 = results["summary"]["comparison"]["R_I6"]
+    assert i6["pooled"]["n"] == 2 * n and set(i6["per_seed"]) == {"0", "1"}
     assert all(isinstance(t["met"], bool) and t["detail"] for t in results["targets"])
-    assert set(results["heatmaps"]["R_I6"]["fall"]["lanes"]) == {"0", "1", "2"}
     for name in FIGURES:
         assert (out / "figures" / name).stat().st_size > 1000
     text = (out / "results.md").read_text()
-    for heading in ("## Targets", "## Training", "## Held-out episodes", "## Truck and sign", "## Heatmaps"):
-        assert heading in text
-    assert "256 steps per phase instead of 20 000" in text
     for t in results["targets"]:  # every target a row of the page, as results.json has it
         assert f"| {t['target']} | {'yes' if t['met'] else '**no**'} | {t['detail']} |" in text
-    rules = {r: any(t["target"].startswith(r) for t in results["targets"]) for r in ("R_I6", "R_G1", "R_I2")}
-    assert rules == {"R_I6": True, "R_G1": True, "R_I2": True}
-    assert any("phase R_I6" in line for line in lines)
+    assert any(line.startswith("seed 1: weight") for line in lines)
 
 
 @pytest.mark.slow
-def test_a_finished_experiment_reruns_without_training_and_ships(tiny, tmp_path):
+def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
     from stlkit.learning.agent import load_critic_cost
-    from stlkit.learning.experiment import ExperimentConfig, run, ship
+    from stlkit.learning.experiment import run, ship
 
-    out, results, _ = tiny
-    lines = []
-    again = run(ExperimentConfig(out=out, scenarios=4, steps=256, seed=3), log=lines.append)
-    assert sum("done before, kept" in line for line in lines) == 3
-    def verdicts(r):  # everything but the wall times
-        return {p: [(e["scenario"], e["termination"], e["robustness"]) for e in eps]
-                for p, eps in r["evaluation"]["episodes"].items()}
-
-    assert verdicts(again) == verdicts(results)  # the seed fixes everything
+    out, config, results, _ = tiny
+    again = run(config, log=lambda line: None)
+    assert again["summary"] == results["summary"]  # every stage read back, nothing driven or trained again
+    assert again["timings"]["seeds_and_baselines_s"] < 10.0
     files = ship(out, tmp_path / "critics")
     assert sum(f.stat().st_size for f in files) < 800_000
     meta = json.loads((tmp_path / "critics" / "experiment.json").read_text())
-    assert meta["held_out_indices"] == results["scenarios"]["held_out_indices"]
+    assert meta["planner"] == {"base": "rulebook", "rulebook": True, "horizon": 3.0}
+    assert meta["critic_weight"] == results["seeds"]["0"]["weight"] and meta["training_seed"] == 0
+    assert (meta["scenarios"], meta["seed"], meta["held_out"]) == (4, 3, 0.5)
     cost = load_critic_cost(tmp_path / "critics" / "R_I6")
     assert cost.name == "value_R_I6"
 

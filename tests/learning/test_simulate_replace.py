@@ -101,7 +101,13 @@ def test_critic_shipped_is_the_experiments_learned_planner(recording, tmp_path, 
     code = main(["simulate", str(path), "--replace", str(vid), "--critic", "shipped", "--out", str(tmp_path / "c"),
                  "--time-limit", "1"])
     assert code == 0, capsys.readouterr().err
-    assert set(json.loads((tmp_path / "c" / "summary.json").read_text())["rules"]) == {"R_G1", "R_I6", "R_I2"}
+    summary = json.loads((tmp_path / "c" / "summary.json").read_text())
+    assert set(summary["rules"]) == {"R_G1", "R_I6", "R_I2"}
+    # the learned planner as the experiment built it: its base planner's rule book and horizon
+    assert summary["rulebook"] is meta["planner"]["rulebook"] and summary["horizon_s"] == meta["planner"]["horizon"]
+    code = main(["simulate", str(path), "--replace", str(vid), "--critic", "shipped", "--horizon", "2",
+                 "--out", str(tmp_path / "d"), "--time-limit", "1"])
+    assert code == 0 and json.loads((tmp_path / "d" / "summary.json").read_text())["horizon_s"] == 2.0
 
 
 def test_replaced_keeps_every_channel_of_the_others(recording):

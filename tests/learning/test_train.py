@@ -136,6 +136,36 @@ def test_a_toy_value_that_the_state_explains_is_learnt_quickly(tmp_path):
     assert ev[0] < 0.5 and min(ev[-3:]) > 0.9, ev
 
 
+def test_a_teacher_drives_after_a_roll_in_and_only_its_part_is_learnt(traffic, tmp_path, monkeypatch):
+    """With --teacher-horizon the actor (here the rule-book planner with 3 s) rolls each episode in and
+    the 8 s rule-book planner drives on; the transitions of a rollout all follow the roll-in."""
+    from stlkit.planner.plan import Planner
+
+    horizons = []  # (horizon of each planner that planned, whether its plan was executed)
+    plan = Planner.plan
+
+    def spy(self, situation):
+        horizons.append(self.config.horizon)
+        assert situation.others.x.shape[1] == situation.now + self.config.steps + 1  # cut to its own horizon
+        return plan(self, situation)
+
+    monkeypatch.setattr(Planner, "plan", spy)
+    run = train(Args(steps=64, out=tmp_path / "t", rulebook=True, horizon=3.0, teacher_horizon=8.0, roll_in=10.0,
+                     value_weight=0.0, target="boolean", **SMALL), traffic, progress=False)
+    config = json.loads((run / "config.json").read_text())
+    assert (config["teacher_horizon"], config["horizon"], config["rulebook"]) == (8.0, 3.0, True)
+    assert config["value_scale"] == 10.0  # the boolean target's scale
+    assert set(horizons) == {3.0, 8.0}
+    assert len(read_metrics(run / "metrics.csv")) == 2
+
+
+def test_exploration_follows_valid_candidates_and_the_seed(traffic, tmp_path):
+    a = train(Args(steps=64, out=tmp_path / "a", explore=0.5, **SMALL), traffic, progress=False)
+    b = train(Args(steps=64, out=tmp_path / "b", explore=0.5, **SMALL), traffic, progress=False)
+    c = train(Args(steps=64, out=tmp_path / "c", **SMALL), traffic, progress=False)
+    assert metrics(a) == metrics(b) and metrics(a) != metrics(c)
+
+
 def test_bad_options_are_usage_errors(tmp_path):
     with pytest.raises(UsageError, match="--steps must be a positive integer"):
         Args(steps=0)
@@ -145,6 +175,15 @@ def test_bad_options_are_usage_errors(tmp_path):
         Args(gamma=1.5)
     with pytest.raises(UsageError, match="not a folder"):
         Args(scenarios=tmp_path / "nowhere")
+    with pytest.raises(UsageError, match="--target must be 'robustness' or 'violation' or 'boolean'"):
+        Args(target="sometimes")
+    with pytest.raises(UsageError, match="--horizon must be a multiple of 0.1 in \\[2, 10\\]"):
+        Args(horizon=1.5)
+    with pytest.raises(UsageError, match="--teacher-horizon"):
+        Args(teacher_horizon=12.0)
+    with pytest.raises(UsageError, match="--explore must be in \\[0, 1\\]"):
+        Args(explore=1.5)
+    assert Args(target="robustness").value_scale == 100.0 and Args(target="boolean", value_scale=3.0).value_scale == 3.0
 
 
 @pytest.mark.slow  # end to end
