@@ -46,6 +46,11 @@ class Args:
     level: int = opt(1, 'sampling level of the planner')
     horizon: float = opt(2.0, "[s] the driving planner's horizon, a multiple of 0.1")
     rulebook: bool = opt(False, 'the driving planner chooses by the rule book first, then by cost')
+    teacher_horizon: float = opt(0.0, "[s] when > 0: each episode is rolled in by the driving planner for a random "
+                                      "0 to --roll-in s, then driven on by the rule-book planner with this horizon, "
+                                      "and the critic learns from that part only: the value of a state is what a "
+                                      "far-sighted driver can still make of it")
+    roll_in: float = opt(12.0, '[s] the longest roll-in of an episode with --teacher-horizon')
     explore: float = opt(0.0, "share of planning cycles in which the ego follows a random valid candidate instead "
                               "of the planner's choice, so that the critic also sees what the planner would not do")
     time_limit: float = opt(40.0, '[s] episode time limit')
@@ -70,6 +75,11 @@ class Args:
                    "a multiple of 0.1 in [2, 10] (the critic values states up to 2 s along a candidate)"),
                   ("time_limit", self.time_limit > 0, "positive"),
                   ("explore", 0.0 <= self.explore <= 1.0, "in [0, 1]"),
+                  ("teacher_horizon", self.teacher_horizon == 0 or (
+                      2.0 <= self.teacher_horizon <= 10.0
+                      and abs(self.teacher_horizon * 10 - round(self.teacher_horizon * 10)) < 1e-6),
+                   "0 or a multiple of 0.1 in [2, 10]"),
+                  ("roll_in", self.roll_in >= 0, "non-negative"),
                   ("target", self.target in TARGETS, " or ".join(map(repr, TARGETS)))]
         for name, ok, what in checks:
             if not ok:

@@ -26,7 +26,7 @@ import math
 import random
 import time
 from collections import deque
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -43,6 +43,7 @@ from stlkit.learning.rewards import step_rewards
 from stlkit.learning.td import explained_variance, fit_value, gae, make_optimizer
 from stlkit.planner.lattice import PlannerConfig
 from stlkit.planner.plan import baseline
+from stlkit.planner.rules_cost import take
 from stlkit.planner.sim import EnvConfig, ReplayEnv
 from stlkit.traffic.files import replacing, write_text
 from stlkit.traffic.rulefiles import load_rules
@@ -238,15 +239,34 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     # The actor: the baseline planner (standard costs and the immediate rule cost) with the
     # current critic as a value cost. The critic is the same object the optimizer updates.
     value = CriticCost(critic, POINTS, "mean", name=f"value_{args.rule}")
-    planner = baseline(PlannerConfig(level=args.level, horizon=args.horizon), rulebook_mode=args.rulebook,
-                       critics=[(value, args.value_weight)] if args.value_weight else [])
-    env = ReplayEnv(traffic, planner, EnvConfig(time_limit=args.time_limit, rules=(args.rule,)),
+    actor = baseline(PlannerConfig(level=args.level, horizon=args.horizon), rulebook_mode=args.rulebook,
+                     critics=[(value, args.value_weight)] if args.value_weight else [])
+    # With a teacher, the actor only rolls each episode in, and the teacher drives what is learnt.
+    teacher = baseline(PlannerConfig(level=args.level, horizon=args.teacher_horizon), rulebook_mode=True) \
+        if args.teacher_horizon else None
+    env = ReplayEnv(traffic, teacher or actor, EnvConfig(time_limit=args.time_limit, rules=(args.rule,)),
                     rules=load_rules(args.rules) if args.rules is not None else None)
 
     def reset() -> Graph:
-        """A new episode (scenario, start, goal and sign drawn from its seed); the graph of its start."""
-        _, info = env.reset(seed=int(rng.integers(2**31)))
-        return build_graph(executed_states(env, info), hops=len(critic.convs))
+        """A new episode (scenario, start, goal and sign drawn from its seed), rolled in when there is a
+        teacher; the graph of the state the learnt part starts from."""
+        while True:  # until a roll-in leaves an episode going on (one draw without a teacher)
+            _, info = env.reset(seed=int(rng.integers(2**31)))
+            cycles = int(rng.integers(round(args.roll_in / actor.config.replan_interval) + 1)) if teacher else 0
+            done = False
+            for _ in range(cycles):  # ALGO LOGIC: roll in with the actor; nothing of it is learnt
+                _, _, terminated, truncated, info = env.step(actor.plan(actor_situation()).trajectory)
+                if terminated or truncated:
+                    done = True
+                    break
+            if not done:
+                g = build_graph(executed_states(env, info), hops=len(critic.convs))  # the states of the last step
+                return g if g.num_graphs == 1 else g.subset([g.num_graphs - 1])
+
+    def actor_situation():
+        """The situation for the actor, the others cut to its own (shorter) horizon."""
+        s = env.situation()
+        return replace(s, others=take(s.others, slice(None), 0, s.now + actor.config.steps + 1))
 
     def explored():
         """None (the planner chooses), or in a share `explore` of the cycles a random valid candidate."""
