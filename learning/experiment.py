@@ -262,9 +262,22 @@ def choose_weight(critics: dict[str, object], train: list[Case], weights: tuple[
         table[w] = {"ego_at_fault_collisions": sum(e["collision"] and e["ego_at_fault"] for e in episodes),
                     **{r: sum(e["robustness"][r] < 0 for e in episodes) for r in RULES},
                     "goal_missed": sum(not e["goal_reached"] for e in episodes), "episodes": len(episodes)}
-    key = lambda w: (table[w]["ego_at_fault_collisions"], *(table[w][r] for r in RULES),  # noqa: E731
-                     table[w]["goal_missed"], w)
-    return min(weights, key=key), {str(w): counts for w, counts in table.items()}
+    return min(weights, key=lambda w: (*rank(table[w]), w)), {str(w): counts for w, counts in table.items()}
+
+
+def rank(counts: dict) -> tuple:
+    """How a planner did on the training cases, in the order the experiment judges it: ego-at-fault
+    collisions, then the episodes breaking R_G1, R_I6 and R_I2 (the rule book's order), then the goals
+    missed; smaller is better."""
+    from stlkit.learning.evaluation import RULES
+
+    return (counts["ego_at_fault_collisions"], *(counts[r] for r in RULES), counts["goal_missed"])
+
+
+def shipped_seed(runs: dict) -> int:
+    """The seed whose learned planner did best on the training cases (`rank` of its chosen weight; the
+    smallest seed of a tie): what ships is chosen as the weight is, never on held-out episodes."""
+    return min(runs, key=lambda s: (*rank(runs[s]["selection"][str(float(runs[s]["weight"]))]), s))
 
 
 def measure_foresight(critics: dict[str, object], held: list[Case], seed: int) -> dict:
@@ -415,6 +428,7 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
 
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
+    _same_experiment(config, out / "config.json")
     started = time.perf_counter()
     log(f"episodes: {config.scenarios} windows and {config.members} cases of each family, seed {config.seed}")
     clock = time.perf_counter()
@@ -441,16 +455,16 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
 
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
-    shipped_seed = config.seeds[0]
-    critics = load_critics({r: out / "seeds" / str(shipped_seed) / "critics" / r for r in config.phases})
-    weight = runs[shipped_seed]["weight"]
+    shipped = shipped_seed(runs)
+    critics = load_critics({r: out / "seeds" / str(shipped) / "critics" / r for r in config.phases})
+    weight = runs[shipped]["weight"]
     truck = truck_and_sign({"baseline": planner("baseline"), "rulebook": planner("rulebook"),
                             "learned (2 s)": planner("learned", critics, weight, horizon=2.0)}, figures)
     maps = heatmaps({r: c.critic for r, c in critics.items()},
                     [c.scenario for c in held if not c.family and c.kind in ("free", "highd")]
                     or [c.scenario for c in held], figures)
     summary = summarise(baselines, runs, held)
-    results = {"config": config.to_json(), "cases": _case_table(all_cases), "shipped_seed": shipped_seed,
+    results = {"config": config.to_json(), "cases": _case_table(all_cases), "shipped_seed": shipped,
                "summary": summary, "targets": targets(summary, total_s=cases_s + computed_s),
                "truck_and_sign_picture": truck, "heatmaps": maps,
                "seeds": {str(s): {k: v for k, v in r.items() if k != "episodes"} for s, r in runs.items()},
@@ -464,6 +478,26 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     for t in results["targets"]:
         log(f"  {'met    ' if t['met'] else 'NOT met'}  {t['target']}: {t['detail']}")
     return results
+
+
+#: Options that change how fast an experiment runs, not what it finds.
+HOW = ("jobs", "threads")
+
+
+def _same_experiment(config: ExperimentConfig, path: Path) -> None:
+    """The experiment's options beside its stages; a folder of an experiment with other options is refused,
+    so that no stage of one is taken for a stage of another."""
+    from stlkit.errors import UsageError
+
+    what = {k: v for k, v in config.to_json().items() if k not in HOW and k != "out"}
+    if path.exists():
+        before = json.loads(path.read_text())
+        changed = sorted(k for k in set(what) | set(before) if what.get(k) != before.get(k))
+        if changed:
+            raise UsageError(f"{path.parent}: holds an experiment with other options ({', '.join(changed)}); "
+                             "run it with the same options, or choose another --out")
+    else:
+        write_text(path, json.dumps(what, indent=1) + "\n")
 
 
 class _Inline:
@@ -536,7 +570,7 @@ SHIPPED_FILES = ("critic.pt", "config.json", "metrics.csv")
 
 
 def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) -> list[Path]:
-    """Copy the shipped seed's final critics, configs and metrics from an experiment folder into
+    """Copy the shipped seed's (`shipped_seed`) final critics, configs and metrics from an experiment folder into
     `dest/<rule>/`, and into `dest/experiment.json` the learned planner (its base, horizon and the
     weight chosen for that seed) and what the demo needs to rebuild held-out windows.
 

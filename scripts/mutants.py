@@ -39,6 +39,8 @@ GRAPH = "tests/learning/test_graph.py"
 UNITS = "tests/learning/test_experiment_units.py"
 REWARDS = "tests/learning/test_rewards.py"
 TD = "tests/learning/test_td.py"
+OUTCOMES = "tests/learning/test_outcomes.py"
+STATS = "tests/learning/test_stats.py"
 
 INTERSTATE = "rules/interstate.stl"
 OPTIONAL = "rules/optional.stl"
@@ -137,27 +139,28 @@ MUTANTS = [
     # ---------------------------------------------------------------- heatmap (learning/heatmap.py)
     Mutant("heatmap FALL 0.1 -> 0.6", "learning/heatmap.py", "FALL = 0.1", "FALL = 0.6", (UNITS,)),
     Mutant("heatmap FALL 0.1 -> 0.12", "learning/heatmap.py", "FALL = 0.1", "FALL = 0.12", (UNITS,)),
-    Mutant("heatmap SIGHT 100 -> 80", "learning/heatmap.py", "SIGHT = 100.0", "SIGHT = 80.0", (UNITS,)),
+    Mutant("graph SIGN_RANGE 250 -> 200", "learning/graph.py", "SIGN_RANGE = 250.0", "SIGN_RANGE = 200.0", (GRAPH,)),
     Mutant("fall_start: the drop measured past the sign too", "learning/heatmap.py",
            "left = value[rows[-1]][before]", "left = value[rows[-1]]", (UNITS,)),
-    # ---------------------------------------------------------------- experiment (learning/experiment.py)
-    Mutant("R_I6 target 0.5x -> 5x", "learning/experiment.py", "i6l <= 0.5 * i6b", "i6l <= 5 * i6b", (UNITS,)),
-    Mutant("R_I6 target <= -> <", "learning/experiment.py", "i6l <= 0.5 * i6b", "i6l < 0.5 * i6b", (UNITS,)),
-    Mutant("R_G1 target <= -> <", "learning/experiment.py", "bool(g1l <= g1b)", "bool(g1l < g1b)", (UNITS,)),
-    Mutant("collision target <= -> <", "learning/experiment.py", "bool(cl <= cb)", "bool(cl < cb)", (UNITS,)),
-    Mutant("FORESIGHT 15 -> 10", "learning/experiment.py", "FORESIGHT = 15.0", "FORESIGHT = 10.0", (UNITS,)),
-    Mutant("trapezoid target > -> >=", "learning/experiment.py", "(dr is None or d > dr)", "(dr is None or d >= dr)",
-           (UNITS,)),
-    Mutant("explained variance R_G1 0.9 -> 0.8", "learning/experiment.py", '(("R_G1", 0.9),', '(("R_G1", 0.8),',
-           (UNITS,)),
-    Mutant("explained variance R_I2 0.7 -> 0.75", "learning/experiment.py", '("R_I2", 0.7))', '("R_I2", 0.75))',
-           (UNITS,)),
+    # ---------------------------------------------------------------- the experiment's comparison and choice
+    Mutant("non-inferiority margin 2 -> 3 pp", "learning/outcomes.py", "MARGIN = 0.02", "MARGIN = 0.03", (OUTCOMES,)),
+    Mutant("foresight-required share 0.6 -> 0.5", "learning/outcomes.py", "FORESIGHT_KEPT = 0.6",
+           "FORESIGHT_KEPT = 0.5", (OUTCOMES,)),
+    Mutant("R_I6 target: fewer -> no more", "learning/outcomes.py", 'p["learned"] < p["reference"] and',
+           'p["learned"] <= p["reference"] and', (OUTCOMES,)),
+    Mutant("foresight-required: oracle's verdict ignored", "learning/outcomes.py",
+           "return ~broken(baselines[ORACLE], rule) & broken(baselines[REFERENCE], rule)",
+           "return broken(baselines[REFERENCE], rule)", (OUTCOMES,)),
+    Mutant("McNemar one-sided", "learning/stats.py", "return min(1.0, 2.0 * binomial_tail(min(b, c), n))",
+           "return min(1.0, binomial_tail(min(b, c), n))", (STATS,)),
+    Mutant("Wilson z² / (2n) -> z² / n", "learning/stats.py", "centre = (p + z * z / (2 * n))",
+           "centre = (p + z * z / n)", (STATS,)),
     Mutant("choose_weight: ties go to the largest weight", "learning/experiment.py",
-           "*(table[w][r] for r in RULES), w)", "*(table[w][r] for r in RULES), -w)", (UNITS,)),
+           'table[w]["goal_missed"], w)', 'table[w]["goal_missed"], -w)', (UNITS,)),
     Mutant("choose_weight: R_I2 before R_G1", "learning/experiment.py",
-           "*(table[w][r] for r in RULES), w)", "*(table[w][r] for r in RULES[::-1]), w)", (UNITS,)),
+           "*(table[w][r] for r in RULES),  # noqa", "*(table[w][r] for r in RULES[::-1]),  # noqa", (UNITS,)),
     Mutant("choose_weight: collisions ignored", "learning/experiment.py",
-           'key = lambda w: (table[w]["collisions"], ', "key = lambda w: (", (UNITS,)),
+           'key = lambda w: (table[w]["ego_at_fault_collisions"], ', "key = lambda w: (", (UNITS,)),
     # ---------------------------------------------------------------- rewards and TD (behind replaced change-detectors)
     Mutant("PROGRESS_WEIGHT 8 -> 9", "learning/rewards.py", "PROGRESS_WEIGHT = 8.0", "PROGRESS_WEIGHT = 9.0",
            (REWARDS,)),

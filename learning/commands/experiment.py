@@ -4,8 +4,8 @@ Writes into DIR: `seeds/<seed>/critics/<rule>/` (each training phase's run folde
 `seeds/<seed>/result.json`, `baselines/` (the baselines' episodes), `figures/`, `results.md` and
 `results.json`. Every finished stage found in DIR is kept and an interrupted training phase
 resumes, so an experiment that was stopped can be run again with the same options. `--ship` then
-copies the first seed's critics and its learned planner into the package, where `stlkit demo`
-and `stlkit simulate --critic shipped` find them.
+copies the critics of the seed that did best on the training cases, and its learned planner, into
+the package, where `stlkit demo` and `stlkit simulate --critic shipped` find them.
 """
 
 HELP = "train the critics of R_I2, R_I6 and R_G1 over several seeds and compare the learned planner with the baselines"
@@ -28,7 +28,8 @@ def add_arguments(p) -> None:
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="processes (default 1)")
     p.add_argument("--threads", type=int, default=1, metavar="N", help="torch threads per process (default 1)")
     p.add_argument("--ship", action="store_true",
-                   help="afterwards, copy the first seed's critics into the package for `stlkit demo`")
+                   help="afterwards, copy the critics of the seed that did best on the training cases into the "
+                        "package for `stlkit demo` and `stlkit simulate --critic shipped`")
     p.add_argument("--ship-only", action="store_true",
                    help="only copy the critics of the finished experiment in DIR into the package")
 

@@ -56,6 +56,9 @@ def test_tiny_experiment_writes_results_and_figures(tiny):
 
 @pytest.mark.slow
 def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
+    from dataclasses import replace
+
+    from stlkit.errors import UsageError
     from stlkit.learning.agent import load_critic_cost
     from stlkit.learning.experiment import run, ship
 
@@ -63,11 +66,14 @@ def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
     again = run(config, log=lambda line: None)
     assert again["summary"] == results["summary"]  # every stage read back, nothing driven or trained again
     assert again["timings"]["seeds_and_baselines_s"] < 10.0
+    with pytest.raises(UsageError, match="holds an experiment with other options \\(steps\\)"):
+        run(replace(config, steps=512), log=lambda line: None)
     files = ship(out, tmp_path / "critics")
     assert sum(f.stat().st_size for f in files) < 800_000
     meta = json.loads((tmp_path / "critics" / "experiment.json").read_text())
     assert meta["planner"] == {"base": "rulebook", "rulebook": True, "horizon": 3.0}
-    assert meta["critic_weight"] == results["seeds"]["0"]["weight"] and meta["training_seed"] == 0
+    seed = results["shipped_seed"]
+    assert meta["critic_weight"] == results["seeds"][str(seed)]["weight"] and meta["training_seed"] == seed
     assert (meta["scenarios"], meta["seed"], meta["held_out"]) == (4, 3, 0.5)
     cost = load_critic_cost(tmp_path / "critics" / "R_I6")
     assert cost.name == "value_R_I6"

@@ -8,7 +8,7 @@ number worked out by hand.
 import numpy as np
 import pytest
 
-from stlkit.learning.experiment import choose_weight
+from stlkit.learning.experiment import choose_weight, shipped_seed
 from stlkit.learning.heatmap import Grid, fall_start, lane_rows
 from stlkit.learning.report import markdown, write_markdown
 from stlkit.traffic.world import Dense, Road, Sign
@@ -111,6 +111,21 @@ def test_then_the_rule_book_order_then_goals_then_the_smallest_weight(monkeypatc
     assert choose_weight(CRITICS, train, (0.0, 3.0, 10.0, 30.0, 100.0))[0] == 10.0
     assert choose_weight(CRITICS, train, (100.0, 30.0, 10.0, 3.0, 0.0))[0] == 10.0
     assert choose_weight(CRITICS, train, (0.0, 3.0))[0] == 3.0
+
+
+def test_the_seed_shipped_is_the_one_best_on_the_training_cases():
+    def counts(fault=0, g1=0, i6=0, i2=0, missed=0):
+        return {"ego_at_fault_collisions": fault, "R_G1": g1, "R_I6": i6, "R_I2": i2, "goal_missed": missed}
+
+    def run(weight, **c):
+        return {"weight": weight, "selection": {str(float(weight)): counts(**c), "0.0": counts(fault=9)}}
+
+    runs = {0: run(0.0, fault=9), 1: run(100, g1=5, i6=13), 2: run(100, g1=5, i6=15), 3: run(10, g1=4, i6=30)}
+    assert shipped_seed(runs) == 3  # R_G1 first
+    runs[3] = run(10, g1=5, i6=13, missed=1)
+    assert shipped_seed(runs) == 1  # then R_I6, R_I2, the goals
+    runs[3] = run(10, g1=5, i6=13)
+    assert shipped_seed(runs) == 1  # a tie: the smallest seed
 
 
 def test_no_critic_may_be_chosen(monkeypatch):
