@@ -47,6 +47,10 @@ WEIGHTS = (0.0, 10.0, 30.0, 100.0)
 #: The planners driven on every held-out case besides the learned one, by name.
 BASELINES = ("baseline", "rulebook", "keep_right", "oracle")
 REFERENCE = "rulebook"  # the baseline the learned planner is compared with, and built on
+BASELINE_PARTS = 2  # each baseline's episodes are driven in this many parts, in parallel where --jobs allows
+#: The wall times of the run that computed the stages, beside them: a run that finds every stage
+#: done reports those, not its own few seconds.
+TIMINGS = "timings.json"
 
 
 @dataclass(frozen=True)
@@ -438,7 +442,10 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     cases_s = time.perf_counter() - clock
     log(f"episodes: {len(train)} to train on, {len(held)} held out ({cases_s:.0f} s)")
 
-    parts = max(config.jobs, 1)
+    parts = BASELINE_PARTS
+    stages = [out / "seeds" / str(s) / "result.json" for s in config.seeds] + \
+             [out / "baselines" / f"{n}_{k}of{parts}.json" for n in BASELINES for k in range(parts)]
+    kept = all(p.exists() for p in stages)  # nothing to compute: the times are those of the run that computed
     clock = time.perf_counter()
     with ProcessPoolExecutor(max_workers=config.jobs, mp_context=get_context("spawn")) if config.jobs > 1 else \
             _Inline() as pool:
@@ -464,13 +471,17 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
                     [c.scenario for c in held if not c.family and c.kind in ("free", "highd")]
                     or [c.scenario for c in held], figures)
     summary = summarise(baselines, runs, held)
+    timings = {"cases_s": cases_s, "seeds_and_baselines_s": computed_s}
+    if kept and (out / TIMINGS).exists():
+        timings = json.loads((out / TIMINGS).read_text())
+    else:
+        write_text(out / TIMINGS, json.dumps(timings) + "\n")
     results = {"config": config.to_json(), "cases": _case_table(all_cases), "shipped_seed": shipped,
-               "summary": summary, "targets": targets(summary, total_s=cases_s + computed_s),
+               "summary": summary, "targets": targets(summary, total_s=sum(timings.values())),
                "truck_and_sign_picture": truck, "heatmaps": maps,
                "seeds": {str(s): {k: v for k, v in r.items() if k != "episodes"} for s, r in runs.items()},
                "baselines": baselines, "learned": {str(s): r["episodes"] for s, r in runs.items()},
-               "timings": {"cases_s": cases_s, "seeds_and_baselines_s": computed_s,
-                           "total_s": time.perf_counter() - started}, "machine": machine(config)}
+               "timings": {**timings, "this_run_s": time.perf_counter() - started}, "machine": machine(config)}
     results = _plain(results)
     write_text(out / "results.json", json.dumps(results) + "\n")
     write_markdown(results, out / "results.md")

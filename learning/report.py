@@ -169,8 +169,8 @@ def markdown(r: dict, figures: str = "figures") -> str:
     lines += ["## Wall times", ""]
     if m:
         lines += [f"On {m['cpu_cores']} CPU cores ({m['processor']}), {m['jobs']} process(es), torch {m['torch']} on "
-                  f"{m['torch_threads']} thread(s) each, numpy {m['numpy']}, Python {m['python']}. A stage kept from "
-                  "an earlier run of the same command is not timed again.", ""]
+                  f"{m['torch_threads']} thread(s) each, numpy {m['numpy']}, Python {m['python']}. The times are those "
+                  "of the run that computed the stages; *this run* is that of the run that wrote this page.", ""]
     lines += ["| step | time |", "|---|---|"]
     lines += [f"| {k.removesuffix('_s').replace('_', ' ')} | {_minutes(v)} |" for k, v in tm.items()]
     lines += ["", "| seed | " + " | ".join(next(iter(s["wall_s"].values()))) + " |",

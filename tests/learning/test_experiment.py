@@ -65,7 +65,9 @@ def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
     out, config, results, _ = tiny
     again = run(config, log=lambda line: None)
     assert again["summary"] == results["summary"]  # every stage read back, nothing driven or trained again
-    assert again["timings"]["seeds_and_baselines_s"] < 10.0
+    # the times reported are those of the run that computed the stages, not the rerun's few seconds
+    assert {k: v for k, v in again["timings"].items() if k != "this_run_s"} == \
+        {k: v for k, v in results["timings"].items() if k != "this_run_s"}
     with pytest.raises(UsageError, match="holds an experiment with other options \\(steps\\)"):
         run(replace(config, steps=512), log=lambda line: None)
     files = ship(out, tmp_path / "critics")

@@ -93,3 +93,44 @@ def test_targets_missed_one_by_one():
     assert met == ["the goal reached at least as often as by the rule-book baseline"]
     g1 = summary["comparison"]["R_G1"]["pooled"]
     assert g1["difference"] == pytest.approx(1 / 40) and g1["difference_ci"][1] > MARGIN
+
+
+def hand_summary(kept_share=0.7, i6=(10, 40, 2, 32), upper=0.0):
+    """A summary with the numbers the targets read, each set by hand: the foresight-required share
+    kept, R_I6's pooled (learned, reference, b, c), and the upper end of R_G1's difference."""
+    learned, reference, b, c = i6
+    pooled = lambda hi: {"learned": 1, "reference": 1, "n": 100, "b": 0, "c": 0, "mcnemar_p": 1.0,  # noqa: E731
+                         "difference": 0.0, "difference_ci": [0.0, hi]}
+    return {"seeds": ["0"],
+            "foresight_required": {"R_I6": {"episodes": 10, "learned_kept": {"k": 0, "n": 10, "share": kept_share,
+                                                                             "wilson": [0.0, 1.0]}}},
+            "comparison": {"R_I6": {"pooled": {"learned": learned, "reference": reference, "n": 100, "b": b, "c": c,
+                                               "mcnemar_p": mcnemar(b, c)},
+                                    "per_seed": {"0": {"learned": learned, "reference": reference}}},
+                           "R_G1": {"pooled": pooled(upper)}, "ego_at_fault": {"pooled": pooled(0.0)},
+                           "goal": {"pooled": {"learned": 1, "reference": 1, "n": 100}}},
+            "truck_and_sign": {"0": {"learned (2 s)": {"kept": True}}},
+            "foresight": {"windows": {r: {"critic_auc_mean": 0.9, "critic_auc_per_seed": [0.9],
+                                          "baseline_auc_mean": 0.5} for r in ("R_I6", "R_G1")}}}
+
+
+def met(summary, start):
+    (t,) = [t for t in targets(summary) if t["target"].startswith(start)]
+    return t["met"]
+
+
+def test_the_foresight_required_share_is_met_at_sixty_percent():
+    assert met(hand_summary(kept_share=0.6), "foresight-required")
+    assert not met(hand_summary(kept_share=0.55), "foresight-required")
+
+
+def test_the_non_inferiority_margin_is_two_points():
+    assert met(hand_summary(upper=0.02), "no more R_G1")
+    assert not met(hand_summary(upper=0.025), "no more R_G1")
+
+
+def test_significantly_more_r_i6_violations_is_no_success():
+    assert met(hand_summary(i6=(10, 40, 2, 32)), "R_I6: learned breaks it less often")
+    worse = hand_summary(i6=(40, 10, 32, 2))
+    assert mcnemar(32, 2) < 0.05 and not met(worse, "R_I6: learned breaks it less often")
+    assert not met(worse, "R_I6: in every seed")
