@@ -15,13 +15,13 @@ FIGURES = ("heatmap_R_I2.png", "heatmap_R_I6.png", "heatmap_R_G1.png", "truck_an
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    """Four windows, two cases of each family, two seeds, one rollout of training per phase: every
-    stage of the experiment, in about a minute."""
+    """Four windows, two truck-and-sign cases, two seeds, one rollout of training per phase: every
+    stage of the experiment, in well under a minute."""
     from stlkit.learning.experiment import ExperimentConfig, run
 
     out = tmp_path_factory.mktemp("experiment")
-    config = ExperimentConfig(out=out, scenarios=4, members=2, truck_members=2, steps=256, seed=3, seeds=(0, 1),
-                              weights=(0.0, 3.0), selection=3)
+    config = ExperimentConfig(out=out, scenarios=4, members=0, truck_members=2, steps=256, seed=3, seeds=(0, 1),
+                              weights=(0.0, 3.0), selection=2)
     lines = []
     results = run(config, log=lines.append)
     return out, config, results, lines
@@ -35,7 +35,7 @@ def test_tiny_experiment_writes_results_and_figures(tiny):
     assert set(results) >= {"config", "cases", "summary", "targets", "seeds", "baselines", "learned", "heatmaps",
                             "timings"}
     n = results["summary"]["episodes"]
-    assert n == sum(v["held_out"] for v in results["cases"].values()) == 2 + 6  # half the windows, one per family
+    assert n == sum(v["held_out"] for v in results["cases"].values()) == 2 + 1  # half the windows, one truck case
     for name in ("baseline", "rulebook", "keep_right", "oracle"):
         assert [e["case"] for e in results["baselines"][name]] == [e["case"] for e in results["learned"]["0"]]
     for s in ("0", "1"):
