@@ -18,6 +18,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from stlkit.lang.program import RuleBook
+from stlkit.learning.stats import CONFIDENCE
 from stlkit.planner.attribution import KINDS
 from stlkit.planner.plan import Planner
 from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
@@ -28,7 +29,6 @@ from stlkit.traffic.training import TrainingScenario
 from stlkit.traffic.world import Road, extents
 
 RULES = ("R_G1", "R_I6", "R_I2")
-CONFIDENCE = 0.95
 RESAMPLES = 2000
 
 

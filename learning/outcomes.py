@@ -23,15 +23,14 @@ from typing import Sequence
 
 import numpy as np
 
+from stlkit.learning.evaluation import RULES
+from stlkit.learning.foresight import TARGETS as AUC_TARGETS  # the critics' ROC AUC, at least this, per rule
 from stlkit.learning.stats import mcnemar, paired_difference, wilson
 
-RULES = ("R_G1", "R_I6", "R_I2")
 REFERENCE = "rulebook"
 ORACLE = "oracle"
 MARGIN = 0.02  # non-inferiority margin, a share
 ALPHA = 0.05
-#: The targets of foresight: the critics' ROC AUC, at least this, per rule.
-AUC_TARGETS = {"R_I6": 0.85, "R_G1": 0.75}
 FORESIGHT_KEPT = 0.6  # share of foresight-required R_I6 episodes the learned planner must keep
 BUDGET_S = 90 * 60.0  # [s] training and evaluation of all seeds
 

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-CONFIDENCE = 0.95
+CONFIDENCE = 0.95  # the intervals' level, as everywhere in the experiment's statistics
 RESAMPLES = 4000
 
 
