@@ -22,6 +22,7 @@ import numpy as np
 from stlkit.errors import StlError, StlTypeError, TraceError
 from stlkit.lang import syntax as s
 from stlkit.lang import windows as w
+from stlkit.lang.allocator import keep_large_arrays_on_heap
 from stlkit.lang.functions import FUNCTIONS
 from stlkit.lang.registry import NUMBER, Context, Registry, Trace, place, shapes
 from stlkit.lang.semantics import EGO, Names, bound_value, check_formula
@@ -162,6 +163,7 @@ def compile_formula(formula: s.Formula | str, dt: float, *, registry: Registry |
             raise err.located(text=text) from None
     if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
         raise StlTypeError(f"dt must be a positive number of seconds, got {dt!r}")
+    keep_large_arrays_on_heap()  # the evaluator's temporaries would otherwise be mapped afresh each time
     registry = registry or Registry()
     all_params = {**registry.default_params(), **(params or {})}
     names = Names(registry, all_params, dict(defs or {}), signals)
@@ -215,7 +217,10 @@ def _compile(f: s.Formula, env: Env) -> Fn:
     if isinstance(f, (s.Const, s.Compare)):
         return _compile_node(f, env)
     free = _free(f, env.memo.setdefault("free", {}))
-    key = (f, tuple(sorted((v, env.vars.get(v, "param")) for v in free)), env.depth, env.polarity,
+    # Polarity decides only how cut-off future windows are judged: judged on what was observed,
+    # a subformula under `!` is the same node as outside it.
+    polarity = env.polarity if env.end != OBSERVED else 0
+    key = (f, tuple(sorted((v, env.vars.get(v, "param")) for v in free)), env.depth, polarity,
            free & env.windowed)
     entry = env.memo.get(key)
     if entry is None:
@@ -259,8 +264,11 @@ def _compile_node(f: s.Formula, env: Env) -> Fn:
             c = _compile(child, env.timed())
 
             def previous(ctx):
-                x, h = _joined(c, ctx)
-                return _previous(x)[..., h:]
+                now = c(ctx)
+                if ctx.history is None:
+                    return _previous(now)
+                before = _history_values(c, ctx)[..., -1:]  # (..., 1) the history's last sample
+                return _previous(now, before)
 
             return previous
         case s.Next(child):
@@ -276,11 +284,17 @@ def _compile_node(f: s.Formula, env: Env) -> Fn:
     raise TypeError(f"not a formula: {f!r}")
 
 
-def _previous(x: np.ndarray) -> np.ndarray:
+def _previous(x: np.ndarray, before: np.ndarray | None = None) -> np.ndarray:
     """P: the previous sample's value, and +inf where there is none: at t = 0, and where the
     previous sample is not observed but this one is (a vehicle's first sample), by the same weak
-    convention."""
-    prev = w.shift(x, -1, np.inf)
+    convention. `before` (..., 1): the value just before the trace (a shared history's last)."""
+    if before is None or before.shape[-1] == 0:
+        prev = w.shift(x, -1, np.inf)
+    else:
+        shape = np.broadcast_shapes(x.shape, before.shape[:-1] + x.shape[-1:])
+        prev = np.empty(shape)
+        prev[..., 1:] = x[..., :-1]
+        prev[..., :1] = before
     return np.where(np.isnan(prev) & ~np.isnan(x), np.inf, prev)
 
 
@@ -391,14 +405,16 @@ def _nonempty(T: int, lo: int, past: bool) -> np.ndarray:
     return t - lo >= 0 if past else t + lo <= T - 1
 
 
-def _observed_mask(valid: np.ndarray, lo: int, hi: int | None, past: bool) -> np.ndarray:
-    """Where a non-empty window holds no observed sample (the result there is NaN)."""
-    T = valid.shape[-1]
+def _unseen(valid: np.ndarray, lo: int, hi: int | None, past: bool) -> np.ndarray:
+    """Where a window, clipped to the trace, holds no observed sample (empty windows included)."""
     v = valid[..., ::-1] if past else valid
     count = w.window_count(v, lo, hi)
-    if past:
-        count = count[..., ::-1]
-    return (count == 0) & _nonempty(T, lo, past)
+    return (count[..., ::-1] if past else count) == 0
+
+
+def _observed_mask(valid: np.ndarray, lo: int, hi: int | None, past: bool) -> np.ndarray:
+    """Where a non-empty window holds no observed sample (the result there is NaN)."""
+    return _unseen(valid, lo, hi, past) & _nonempty(valid.shape[-1], lo, past)
 
 
 def _cut(T: int, hi: int | None) -> np.ndarray:
@@ -407,16 +423,22 @@ def _cut(T: int, hi: int | None) -> np.ndarray:
     return np.ones(T, dtype=bool) if hi is None else t + hi > T - 1
 
 
+def _history_values(child: Fn, ctx: Context) -> np.ndarray:
+    """The child's values over the shared history (..., h), computed once per history."""
+    key = ("history", id(child))
+    past = ctx.history.cache.get(key)
+    if past is None:
+        past = ctx.history.cache[key] = np.asarray(child(ctx.history), dtype=float)
+    return past
+
+
 def _joined(child: Fn, ctx: Context) -> tuple[np.ndarray, int]:
     """The child's values over the shared history joined in front of its values over the trace,
     (..., h + T), and h; the history part is computed once per history (kept in its cache)."""
     now = child(ctx)
     if ctx.history is None:
         return now, 0
-    key = ("history", id(child))
-    past = ctx.history.cache.get(key)
-    if past is None:
-        past = ctx.history.cache[key] = np.asarray(child(ctx.history), dtype=float)
+    past = _history_values(child, ctx)
     shape = np.broadcast_shapes(past.shape[:-1], now.shape[:-1])
     joined = np.concatenate([np.broadcast_to(past, shape + past.shape[-1:]),
                              np.broadcast_to(now, shape + now.shape[-1:])], axis=-1)
@@ -434,8 +456,44 @@ def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None, cut_off: float |
     def run(x: np.ndarray) -> np.ndarray:
         return w.past(reduce, x, lo, hi) if past else reduce(x, lo, hi)
 
+    def in_history(ctx, T: int) -> tuple[np.ndarray, np.ndarray]:
+        """The window's part in the shared history for each of the trace's T samples (..., T), and
+        where the joined window is not empty but the history part holds no observed sample: both
+        depend on the history alone, so they are computed once per history."""
+        key = ("history window", id(child), T)
+        hit = ctx.history.cache.get(key)
+        if hit is None:
+            before = _history_values(child, ctx)  # (..., h)
+            h, rest = before.shape[-1], before.shape[:-1] + (T,)
+            valid = np.concatenate([~np.isnan(before), np.zeros(rest, dtype=bool)], axis=-1)  # (..., h + T)
+            values = np.concatenate([np.where(valid[..., :h], before, identity), np.full(rest, identity)], axis=-1)
+            blind = _observed_mask(valid, lo, hi, past)[..., h:]
+            hit = ctx.history.cache[key] = (run(values)[..., h:], blind)
+        return hit
+
+    def observed_after_history(ctx):
+        """A past window over the history joined in front of the trace, without joining them: the
+        history's part once per history, the trace's part over the trace alone, their min or max
+        (exact: either is the same whatever the order of the samples)."""
+        now = child(ctx)  # (..., T)
+        T = now.shape[-1]
+        part, blind = in_history(ctx, T)
+        nan = np.isnan(now)
+        if nan.any():
+            out = combine(run(np.where(nan, identity, now)), part)
+            np.copyto(out, np.nan, where=blind & _unseen(~nan, lo, hi, past))
+            return out
+        out = combine(run(now), part)
+        if lo:  # the trace's part of the window is empty at its first lo samples
+            np.copyto(out[..., :lo], np.nan, where=blind[..., :lo])
+        return out
+
+    combine = np.minimum if is_min else np.maximum
+
     def observed(ctx):
-        x, h = _joined(child, ctx) if past else (child(ctx), 0)
+        if past and ctx.history is not None:
+            return observed_after_history(ctx)
+        x, h = child(ctx), 0
         nan = np.isnan(x)
         if not nan.any():
             return run(x)[..., h:]
@@ -613,6 +671,7 @@ def compile_open(formula: s.Formula, dt: float, variables: tuple[str, ...], *, r
     formula's value for every choice of vehicles, before any quantifier reduces them. The
     explanation of a verdict reads which vehicle decided it from here.
     """
+    keep_large_arrays_on_heap()
     names = Names(registry, {**registry.default_params(), **params}, dict(defs or {}))
     env = Env(names, float(dt), {EGO: None, **{v: i + 1 for i, v in enumerate(variables)}}, len(variables))
     fn = _compile(formula, env)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import math
-from functools import cache
+from functools import cache, lru_cache
 from typing import Any
 
 from lark import Lark, Token, Transformer, v_args
@@ -301,7 +301,14 @@ def parse_formula(text: str, *, file: str | None = None) -> s.Formula:
 
 def parse_declarations(text: str, *, file: str | None = None) -> list[s.Decl]:
     """Parse the declarations of a rule file, without resolving includes or names."""
-    return _parse(text, "start", file)
+    return list(_declarations(text, file))
+
+
+@lru_cache(maxsize=256)
+def _declarations(text: str, file: str | None) -> tuple[s.Decl, ...]:
+    """The declarations of one text, parsed once: the same rule files are read again by every
+    check, planner and training run of a process, and the nodes are immutable values."""
+    return tuple(_parse(text, "start", file))
 
 
 def parse(text: str) -> s.Formula:

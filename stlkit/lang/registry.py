@@ -202,19 +202,35 @@ class Trace:
         return place(self.present, axis, depth)
 
     def view(self, var: int | None, depth: int) -> View:
-        """The vehicle a variable stands for: None for the ego, else its vehicle axis (1-based)."""
-        return View(self, var, depth)
+        """The vehicle a variable stands for: None for the ego, else its vehicle axis (1-based).
+
+        One view per (var, depth) and trace: what is read or derived through it is kept, so that
+        the predicates of every rule evaluated on the trace share it."""
+        views = self.__dict__.setdefault("_views", {})
+        hit = views.get((var, depth))
+        if hit is None:
+            hit = views[(var, depth)] = View(self, var, depth)
+        return hit
 
 
 class View:
-    """Attributes of one vehicle argument, as arrays aligned with the current vehicle axes."""
+    """Attributes of one vehicle argument, as arrays aligned with the current vehicle axes.
 
-    __slots__ = ("trace", "var", "depth")
+    `memo` keeps what is derived from them (a box's edges, the lanes it occupies) under a key of
+    the deriving function's choice: a trace's signals do not change, so neither do these."""
+
+    __slots__ = ("trace", "var", "depth", "memo")
 
     def __init__(self, trace: Trace, var: int | None, depth: int) -> None:
-        self.trace, self.var, self.depth = trace, var, depth
+        self.trace, self.var, self.depth, self.memo = trace, var, depth, {}
 
     def __getitem__(self, name: str) -> np.ndarray:
+        hit = self.memo.get(name)
+        if hit is None:
+            hit = self.memo[name] = self._read(name)
+        return hit
+
+    def _read(self, name: str) -> np.ndarray:
         if self.var is None:
             return self.trace.signal(name, self.depth)
         if name not in self.trace.others:

@@ -9,24 +9,19 @@ stlkit installed and the files at the same paths (a shared file system).
 Dask's nanny starts each worker with MALLOC_TRIM_THRESHOLD_=65536, which also turns off glibc's
 adaptive mmap threshold: every large temporary array of the evaluator is then mapped and unmapped
 afresh, and a check ran 3.7 times slower in a worker than in a plain process (36 s against 9.0 s
-for a 120 s recording). Each task therefore restores glibc's usual thresholds in its worker first.
+for a 120 s recording). Each task therefore sets the evaluator's thresholds in its worker first
+(`stlkit.lang.allocator`).
 """
 
 from __future__ import annotations
 
-import ctypes
-import functools
-
 from stlkit.errors import UsageError
+from stlkit.lang.allocator import keep_large_arrays_on_heap
 from stlkit.traffic.batch import check_file, work_items
 
 __all__ = ["check_on_cluster", "check_task"]
 
 CONNECT_TIMEOUT = 10.0  # [s] to reach the scheduler
-#: glibc's mallopt parameters and the values restored in a worker: arrays up to 32 MiB come from
-#: the heap, and up to 64 MiB of freed heap stays with the process.
-M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
-TRIM, MMAP = 64 << 20, 32 << 20
 
 
 def check_on_cluster(address: str, files: list[str], options: dict) -> list[dict]:
@@ -50,16 +45,5 @@ def check_on_cluster(address: str, files: list[str], options: dict) -> list[dict
 
 def check_task(path: str, options: dict, part: tuple[int, int]) -> dict:
     """`check_file` as a task on a worker, with the worker's memory allocator made fit for it."""
-    _usual_malloc()
+    keep_large_arrays_on_heap()
     return check_file(path, options, part)
-
-
-@functools.cache
-def _usual_malloc() -> None:
-    """Restore glibc's thresholds in this process (once); nothing where the C library is another."""
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-    except OSError:
-        return
-    libc.mallopt(M_MMAP_THRESHOLD, MMAP)
-    libc.mallopt(M_TRIM_THRESHOLD, TRIM)

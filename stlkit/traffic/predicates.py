@@ -59,24 +59,35 @@ def scaled(raw: np.ndarray, scale: float) -> np.ndarray:
 # --------------------------------------------------------------------------- geometry
 
 
+def _kept(v, key, make):
+    """make(), computed once per view of a trace (`View.memo`), or every time for other objects."""
+    memo = getattr(v, "memo", None)
+    if memo is None:
+        return make()
+    hit = memo.get(key)
+    if hit is None:
+        hit = memo[key] = make()
+    return hit
+
+
 def front(v):
     """x + hx: the largest x of v's box [m]."""
-    return v.x + v.hx
+    return _kept(v, front, lambda: v.x + v.hx)
 
 
 def rear(v):
     """x - hx: the smallest x of v's box [m]."""
-    return v.x - v.hx
+    return _kept(v, rear, lambda: v.x - v.hx)
 
 
 def left(v):
     """y + hy: the largest y of v's box [m]."""
-    return v.y + v.hy
+    return _kept(v, left, lambda: v.y + v.hy)
 
 
 def right(v):
     """y - hy: the smallest y of v's box [m]."""
-    return v.y - v.hy
+    return _kept(v, right, lambda: v.y - v.hy)
 
 
 def _road(ctx) -> Road:
@@ -101,10 +112,13 @@ REGISTRY.add(SignalSpec("lane", DIMENSIONLESS, lane, (lane.__doc__ or "").strip(
 
 def occupied_span(v, road: Road) -> tuple[np.ndarray, np.ndarray]:
     """[lo, hi] [m]: the union of the lanes whose open interval the box of v overlaps."""
-    first, last = road.occupied_lanes(right(v), left(v))
-    top = road.num_lanes - 1  # off the road, the nearest lane: its distance says how far off
-    b = road.bounds
-    return b[np.minimum(first, top)], b[np.maximum(last, 0) + 1]
+    def span():
+        first, last = road.occupied_lanes(right(v), left(v))
+        top = road.num_lanes - 1  # off the road, the nearest lane: its distance says how far off
+        b = road.bounds
+        return b[np.minimum(first, top)], b[np.maximum(last, 0) + 1]
+
+    return _kept(v, (occupied_span, id(road)), span)
 
 
 def dist_to_lanes(v, lo, hi) -> np.ndarray:

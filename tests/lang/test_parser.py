@@ -131,3 +131,16 @@ def test_operator_letters_are_reserved(text, column):
 def test_a_param_may_not_take_a_reserved_name():
     with pytest.raises(StlSyntaxError, match="'G' is a reserved word"):
         parse_declarations("param G = 1\n")
+
+
+def test_a_text_parsed_again_gives_equal_declarations_in_a_list_of_its_own():
+    text = "param t = 2 s\nrule R \"a rule\" (a law §1): G(x > t)\n"
+    first = parse_declarations(text, file="a.stl")
+    first.append("changed by the caller")
+    again = parse_declarations(text, file="a.stl")
+    assert again == first[:-1] and again is not first
+    with pytest.raises(StlSyntaxError) as err:  # a broken text is reported every time, at its place
+        parse_declarations("rule R \"a rule\" (a law §1): G(x >)\n", file="b.stl")
+    with pytest.raises(StlSyntaxError) as again_err:
+        parse_declarations("rule R \"a rule\" (a law §1): G(x >)\n", file="b.stl")
+    assert str(err.value) == str(again_err.value) and err.value.file == "b.stl"
