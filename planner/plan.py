@@ -98,7 +98,8 @@ class Planner:
     rulebook_mode: bool = False
     margin: float = 0.5  # [m]
     tolerance: float = 1e-6  # rule-book ties
-    chunk: int = 32  # candidates in the first rule-cost chunk; each further chunk doubles
+    chunk: int = 128  # candidates in the first rule-cost chunk; each further chunk doubles (smaller first
+    # chunks saved nothing once large temporaries stayed on the heap: 11 ms at 128 against 15 ms at 32)
 
     def __post_init__(self) -> None:
         if self.rulebook_mode and (self.rules is None or self.rules.rulebook is None):

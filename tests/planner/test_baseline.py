@@ -9,6 +9,7 @@ from stlkit.planner import collision, feasibility
 from stlkit.planner.collision import Obstacles
 from stlkit.planner.lattice import PlannerConfig
 from stlkit.planner.plan import Planner, baseline
+from stlkit.planner.rules_cost import RuleCost
 from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
 from stlkit.planner.truck_and_sign import truck_and_sign
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
@@ -120,7 +121,9 @@ def test_the_baseline_cannot_keep_R_I6_when_the_sign_comes_into_its_horizon_too_
     assert rho.min() < 0, "the baseline was expected to break R_I6"
 
     env.reset(seed=0)  # at the start the zone is out of sight: no candidate breaks R_I6
-    first = env.plan()
+    only_r_i6 = Planner(PlannerConfig(), rules=RuleCost.compile(0.1, names=["R_I6"]), chunk=1 << 30)
+    first = only_r_i6.plan(env.situation())
+    assert first.costed.sum() == first.selection.valid.sum() > 0
     assert (first.selection.breakdown["rules"][first.costed] == 0).all()
 
     patient = ReplayEnv(truck, Planner(PlannerConfig(), desired_speed=15.0, rules=env.planner.rules), config)
