@@ -187,13 +187,7 @@ class Trace:
 
     def signal(self, name: str, depth: int) -> np.ndarray:
         """Ego signal `name`, lifted to `depth` vehicle axes: (*batch, 1 * depth, T)."""
-        if name not in self.signals:
-            import difflib
-
-            close = difflib.get_close_matches(name, list(self.signals), n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; the trace has {sorted(self.signals)}"
-            raise TraceError(f"unknown signal {name!r}{hint}")
-        return lift(self.signals[name], depth)
+        return _ego_signal(self.signals, name, depth)
 
     def presence(self, axis: int, depth: int) -> np.ndarray:
         """Which other vehicles are present, on vehicle axis `axis` (1 = outermost) of `depth`."""
@@ -209,20 +203,33 @@ class Trace:
         views = self.__dict__.setdefault("_views", {})
         hit = views.get((var, depth))
         if hit is None:
-            hit = views[(var, depth)] = View(self, var, depth)
+            hit = views[(var, depth)] = View(self.signals, self.others, var, depth)
         return hit
+
+
+def _ego_signal(signals: Mapping[str, np.ndarray], name: str, depth: int) -> np.ndarray:
+    if name not in signals:
+        import difflib
+
+        close = difflib.get_close_matches(name, list(signals), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else f"; the trace has {sorted(signals)}"
+        raise TraceError(f"unknown signal {name!r}{hint}")
+    return lift(signals[name], depth)
 
 
 class View:
     """Attributes of one vehicle argument, as arrays aligned with the current vehicle axes.
 
     `memo` keeps what is derived from them (a box's edges, the lanes it occupies) under a key of
-    the deriving function's choice: a trace's signals do not change, so neither do these."""
+    the deriving function's choice: a trace's signals do not change, so neither do these. A view
+    holds the trace's signals, not the trace, which holds the view: no reference cycle keeps a
+    trace's arrays alive after its last use."""
 
-    __slots__ = ("trace", "var", "depth", "memo")
+    __slots__ = ("signals", "others", "var", "depth", "memo")
 
-    def __init__(self, trace: Trace, var: int | None, depth: int) -> None:
-        self.trace, self.var, self.depth, self.memo = trace, var, depth, {}
+    def __init__(self, signals: Mapping[str, np.ndarray], others: Mapping[str, np.ndarray], var: int | None,
+                 depth: int) -> None:
+        self.signals, self.others, self.var, self.depth, self.memo = signals, others, var, depth, {}
 
     def __getitem__(self, name: str) -> np.ndarray:
         hit = self.memo.get(name)
@@ -232,10 +239,10 @@ class View:
 
     def _read(self, name: str) -> np.ndarray:
         if self.var is None:
-            return self.trace.signal(name, self.depth)
-        if name not in self.trace.others:
+            return _ego_signal(self.signals, name, self.depth)
+        if name not in self.others:
             raise TraceError(f"the other vehicles have no signal {name!r}")
-        return place(self.trace.others[name], self.var, self.depth)
+        return place(self.others[name], self.var, self.depth)
 
     __getattr__ = __getitem__
 

@@ -28,6 +28,7 @@ from stlkit.lang import syntax as s
 from stlkit.lang.compile import OBSERVED, SATISFIED, VIOLATED, compile_open
 from stlkit.lang.program import RuleSet, judged_body
 from stlkit.lang.semantics import suggest
+from stlkit.traffic.ego_batches import batchable, batches, ego_batch, vehicle_axes
 from stlkit.traffic.recordings import frame0
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.shared import SharedQuantifiers
@@ -231,43 +232,77 @@ def check(scenario: Scenario, rules: RuleSet | None = None, ego: Iterable[int] |
                 raise UsageError(f"unknown ego id {e}; the recording has vehicle ids {tr.ids.min()}..{tr.ids.max()}")
         indices = np.array([tr.index_of(int(e)) for e in wanted], dtype=int)
     first_frame = frame0(scenario)
-    verdicts = []
     shared = None
     if len(indices) >= SHARE_FROM:  # quantifiers without the ego: once for all egos
         values = {**rules.registry.default_params(), **rules.param_values(params)}
         shared = SharedQuantifiers(scenario, rules, [r.body for r in compiled], tr.dt, values, rotated_boxes(scenario))
-    for k in indices:  # a loop over egos; each ego's rules are evaluated over all its frames at once
-        et = ego_trace(scenario, int(k), shared)
-        frames = first_frame + et.t0 + np.arange(et.trace.length)
-        for rule in compiled:
-            verdicts.append(_verdict(rule, et, frames, tr.dt, explain))
-        if progress:
-            progress(1)
-    return verdicts
+    bodies = [r.body for r in compiled]
+    if shared is None or not batchable(bodies, rules, tr.dt, params):
+        verdicts = []
+        for k in indices:  # a loop over egos; each ego's rules are evaluated over all its frames at once
+            et = ego_trace(scenario, int(k), shared)
+            frames = first_frame + et.t0 + np.arange(et.trace.length)
+            for rule in compiled:
+                verdicts.append(_verdict(rule, et, frames, tr.dt, explain))
+            if progress:
+                progress(1)
+        return verdicts
+    # Many egos, rules that look only into the past: egos in batches, one evaluation per batch.
+    # With no future operator no window is cut off by the end of a track, so the hopeful
+    # judgement equals the verdict's and nothing is inconclusive.
+    by_ego: dict[int, list[Verdict]] = {}
+    axes = vehicle_axes(bodies, rules, frozenset(shared.tables))
+    for batch in batches(tr, indices, axes):  # a loop over batches of egos
+        eb = ego_batch(scenario, batch, shared)
+        values = {rule.name: _judged(rule, rule.evaluate(eb.trace)) for rule in compiled}  # (E, T) each
+        for i, k in enumerate(batch):  # per ego only the verdict's few reductions
+            n, t0 = int(eb.length[i]), int(eb.t0[i])
+            frames = first_frame + t0 + np.arange(n)
+            mine = by_ego[int(k)] = []
+            for rule in compiled:
+                v = _judge(rule, values[rule.name][i, :n], None, int(tr.ids[k]), t0, frames, tr.dt)
+                if explain and v.worst_frame is not None and v.verdict != SATISFIED_:
+                    at = int(np.nanargmin(v.trace))
+                    v.culprit = _explain(rule, ego_trace(scenario, int(k), shared), at, frames[at])
+                mine.append(v)
+            if progress:
+                progress(1)
+    return [v for k in indices for v in by_ego[int(k)]]
+
+
+def _judged(rule: CompiledRule, values) -> np.ndarray:
+    """A body's values as the verdict reads them: clipped to [-1, 1] for a rule of built-in predicates."""
+    out = np.asarray(values, dtype=float)
+    return np.clip(out, -1.0, 1.0) if rule.scaled else out
 
 
 def _verdict(rule: CompiledRule, et: EgoTrace, frames: np.ndarray, dt: float, explain: bool) -> Verdict:
-    def judged(evaluate) -> np.ndarray:
-        out = np.asarray(evaluate(et.trace), dtype=float)
-        return np.clip(out, -1.0, 1.0) if rule.scaled else out
+    trace = _judged(rule, rule.evaluate(et.trace))
+    hopeful = None if rule.hopeful is None else (lambda: _judged(rule, rule.hopeful(et.trace)))
+    v = _judge(rule, trace, hopeful, et.ego_id, et.t0, frames, dt)
+    if explain and v.worst_frame is not None and v.verdict != SATISFIED_:
+        worst = int(np.nanargmin(trace))
+        v.culprit = _explain(rule, et, worst, frames[worst])
+    return v
 
-    trace = judged(rule.evaluate)
+
+def _judge(rule: CompiledRule, trace: np.ndarray, hopeful: Callable[[], np.ndarray] | None, ego_id: int, t0: int,
+           frames: np.ndarray, dt: float) -> Verdict:
+    """The verdict on a body's values at the ego's frames (T,); `hopeful()` gives them with every
+    cut-off obligation met, to tell an inconclusive violation (None: no window is cut off)."""
     observed = not np.isnan(trace).all()
     robustness = float(np.nanmin(trace)) if observed else math.nan
     bad = np.flatnonzero(trace < 0)
     verdict = SATISFIED_ if not len(bad) else VIOLATED_
-    if len(bad) and rule.hopeful is not None and not (judged(rule.hopeful) < 0).any():
+    if len(bad) and hopeful is not None and not (hopeful() < 0).any():
         verdict = INCONCLUSIVE  # every violation comes from a window cut off by the end of the track
     t = int(bad[0]) if len(bad) else None
     worst = int(np.nanargmin(trace)) if observed else None
-    seconds = lambda i: round((et.t0 + i) * dt, 6)  # noqa: E731
-    v = Verdict(et.ego_id, rule.name, robustness, verdict == SATISFIED_, int(frames[t]) if t is not None else None,
-                seconds(t) if t is not None else None, frames, trace, verdict=verdict,
-                worst_frame=int(frames[worst]) if worst is not None else None,
-                worst_s=seconds(worst) if worst is not None else None)
-    if explain and worst is not None and verdict != SATISFIED_:
-        v.culprit = _explain(rule, et, worst, frames[worst])
-    return v
+    seconds = lambda i: round((t0 + i) * dt, 6)  # noqa: E731
+    return Verdict(ego_id, rule.name, robustness, verdict == SATISFIED_, int(frames[t]) if t is not None else None,
+                   seconds(t) if t is not None else None, frames, trace, verdict=verdict,
+                   worst_frame=int(frames[worst]) if worst is not None else None,
+                   worst_s=seconds(worst) if worst is not None else None)
 
 
 def default_rule_names(rules: RuleSet) -> list[str]:

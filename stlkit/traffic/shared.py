@@ -138,14 +138,22 @@ class SharedQuantifiers:
         if not self.tables:
             return {}
         tr = self.scenario.traffic
+        ego_rows = tr.offsets[k] + self._sample[around.rows] - tr.start[k]  # (r,) the ego's row at each row's frame
+        return self.beside(ego_rows, around)
+
+    def beside(self, ego_rows: np.ndarray, around) -> dict[s.Formula, np.ndarray]:
+        """Each quantifier's values for the rows of `around` (a cut: `rows`, `spread`), each row
+        with the ego whose row at the same frame `ego_rows` gives (r,): (N, T), or what the
+        cut spreads to."""
+        if not self.tables:
+            return {}
         rows = around.rows  # (r,) rows of the other vehicles in the window
-        ego_slot = self._slot[tr.offsets[k]:tr.offsets[k + 1]]  # (T,) the ego's slot at each of its frames
-        at = ego_slot[self._sample[rows] - tr.start[k]]  # (r,) the ego's slot at each row's frame
+        at = self._slot[ego_rows]  # (r,) the ego's slot at each row's frame
         out = {}
         for node, t in self.tables.items():
             ego_among = (t.slots[:, rows] == at).any(axis=0)  # the ego is one of the n best
             value = np.where(ego_among, t.values[1, rows], t.values[0, rows])
-            out[node] = _dense(around, value)
+            out[node] = around.spread(value)
         return out
 
 
@@ -156,13 +164,6 @@ class _Table:
 
     def __init__(self, n: int, values: np.ndarray, slots: np.ndarray) -> None:
         self.n, self.values, self.slots = n, values, slots
-
-
-def _dense(cut: Cut, row_values: np.ndarray) -> np.ndarray:
-    """Values given per row of the cut (in the cut's row order) as (N, T), NaN where absent."""
-    a = np.full(cut.present.shape, np.nan)
-    a[cut.slot, cut.col] = row_values
-    return a
 
 
 def _best(v: np.ndarray, k: int, lowest: bool) -> tuple[np.ndarray, np.ndarray]:

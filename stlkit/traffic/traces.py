@@ -62,8 +62,9 @@ def dense_signals(d: Dense, rotated: bool = False) -> LazySignals:
 
 
 def first_row(signals: LazySignals) -> LazySignals:
-    """The signals of the first vehicle of (N, T) signals, (T,) each, as lazy as they were."""
-    return LazySignals({name: (lambda name=name: signals[name][0]) for name in signals}, signals.shape[1:])
+    """The signals of the first vehicle of (*batch, N, T) signals, (*batch, T) each, as lazy as they were."""
+    return LazySignals({name: (lambda name=name: signals[name][..., 0, :]) for name in signals},
+                       signals.shape[:-2] + signals.shape[-1:])
 
 
 @dataclass(frozen=True)
@@ -83,14 +84,17 @@ def rotated_boxes(scenario: Scenario) -> bool:
 
 
 def window_signals(traffic: Traffic, cut: Cut, rotated: bool) -> LazySignals:
-    """The signals of the vehicles of a cut, channels and the input's own columns alike."""
-    ks = cut.vehicles
+    """The signals of the vehicles of a cut, channels and the input's own columns alike.
+
+    A cut places rows into dense arrays (`dense`) and per-vehicle values beside them
+    (`per_vehicle`); `stlkit.traffic.ego_batches.BatchCut` does the same with a batch axis."""
+    per_vehicle = cut.per_vehicle
     columns = {name: (lambda a=a: cut.dense(a)) for name, a in traffic.columns.items()}
-    columns.update({name: (lambda a=a: np.where(cut.present, a[ks][:, None], np.nan))
+    columns.update({name: (lambda a=a: np.where(cut.present, per_vehicle(a), np.nan))
                     for name, a in traffic.vehicle_columns.items()})
     box = None if traffic.box is None else (lambda: (cut.dense(traffic.box[:, 0]), cut.dense(traffic.box[:, 1])))
-    return vehicle_signals(lambda name: cut.dense(getattr(traffic, name)), traffic.length[ks], traffic.width[ks],
-                           cut.present, rotated, columns, box)
+    return vehicle_signals(lambda name: cut.dense(getattr(traffic, name)), per_vehicle(traffic.length),
+                           per_vehicle(traffic.width), cut.present, rotated, columns, box)
 
 
 def signal_names(traffic: Traffic) -> list[str]:

@@ -162,9 +162,17 @@ class Cut:
 
     def dense(self, values: np.ndarray) -> np.ndarray:
         """(R,) row values -> (N, T), NaN where a vehicle is absent."""
+        return self.spread(values[self.rows])
+
+    def spread(self, taken: np.ndarray) -> np.ndarray:
+        """(r,) values of the rows taken, in their order -> (N, T), NaN where a vehicle is absent."""
         a = np.full(self.present.shape, np.nan)
-        a[self.slot, self.col] = values[self.rows]
+        a[self.slot, self.col] = taken
         return a
+
+    def per_vehicle(self, values: np.ndarray) -> np.ndarray:
+        """(K,) values per vehicle of the traffic -> (N, 1), for the vehicles of the cut."""
+        return np.asarray(values)[self.vehicles][:, None]
 
 
 @dataclass(frozen=True)

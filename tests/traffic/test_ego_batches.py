@@ -1,0 +1,139 @@
+"""Egos checked in batches get the verdicts, traces and explanations they get checked one by one."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from stlkit.lang import syntax as s
+from stlkit.lang.parser import parse_formula
+from stlkit.traffic import ego_batches, monitor
+from stlkit.traffic.ego_batches import BUDGET, batchable, batches, ego_batch, vehicle_axes
+from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.highd import read_recording, write_recording
+from stlkit.traffic.rulefiles import builtin_rules_dir, load_rules
+from stlkit.traffic.traces import ego_trace
+
+OWN = """
+rule CLOSE "a past window over the others, arithmetic of the input's columns" (test):
+    G(forall x: in_same_lane(ego, x) & in_front_of(ego, x)
+                -> H[0, 0.4 s](x.rear - ego.front > 0.5 s * ego.vx) | O[0, 1 s] cut_in(x, ego))
+rule SLOW "the ego alone, and a previous sample" (test):
+    G(P(speed > 10 m/s) -> speed > 8 m/s)
+"""
+
+
+@functools.lru_cache(maxsize=None)
+def recording(seed: int):
+    config = GeneratorConfig(duration=25.0, lanes=3, density=24.0, cut_ins=0.6, seed=seed)
+    return generate_recording(config, 1)
+
+
+@pytest.fixture(scope="module")
+def rules(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rules") / "own.stl"
+    path.write_text(OWN)
+    return load_rules([builtin_rules_dir(), path])
+
+
+def one_by_one(monkeypatch, *args, **options):
+    with monkeypatch.context() as m:
+        m.setattr(monitor, "batchable", lambda *a, **k: False)
+        return monitor.check(*args, **options)
+
+
+def assert_same(batched, alone):
+    assert len(batched) == len(alone)
+    for a, b in zip(batched, alone):
+        assert a.to_json(with_trace=True) == b.to_json(with_trace=True)
+        np.testing.assert_array_equal(a.trace, b.trace)  # bit for bit, NaN where NaN
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2), budget=st.sampled_from([1, 20_000, BUDGET]), direction=st.integers(0, 1))
+def test_batches_give_every_ego_its_own_verdicts(rules, monkeypatch, seed, budget, direction):
+    """Whatever the batch size (one ego per batch, a few, many), every ego's trace and verdict is
+    the one checked alone, for the built-in rules and for rules of one's own with past windows."""
+    scenario = recording(seed)[direction]
+    names = ["R_G1", "R_I2", "R_I6", "CLOSE", "SLOW"]
+    monkeypatch.setattr(ego_batches, "BUDGET", budget)
+    monkeypatch.setattr(monitor, "batches", lambda tr, egos, axes: batches(tr, egos, axes, budget))
+    batched = monitor.check(scenario, rules, rule_names=names, explain=True)
+    alone = one_by_one(monkeypatch, scenario, rules, rule_names=names, explain=True)
+    assert_same(batched, alone)
+    assert any(v.verdict == "violated" and v.culprit for v in batched)  # explanations were compared too
+
+
+def test_a_highd_recording_in_batches_reads_its_boxes_and_columns(rules, monkeypatch, tmp_path):
+    write_recording(recording(1), tmp_path / "01_tracks.csv")
+    scenario = read_recording(tmp_path / "01_tracks.csv")[0]
+    assert scenario.traffic.box is not None and "thw" in scenario.traffic.columns
+    path = tmp_path / "thw.stl"
+    path.write_text('rule THW "headway from the recording" (test):\n    G(thw > 0.3 s | thw < 0.01 s)\n')
+    rs = load_rules([builtin_rules_dir(), path], signals=["thw"])
+    names = ["R_G1", "R_I2", "THW"]
+    assert_same(monitor.check(scenario, rs, rule_names=names), one_by_one(monkeypatch, scenario, rs, rule_names=names))
+
+
+def test_a_rule_that_looks_ahead_is_judged_ego_by_ego(rules):
+    names = rules.names(rules.registry)
+    ahead = parse_formula("forall x: left_of(x, ego) -> F[0, 1 s] in_rightmost_lane(ego)")
+    assert not batchable([ahead], rules, 0.04)
+    assert batchable([rules.rules[n].body.child for n in ("R_G1", "R_I2", "R_I6")], rules, 0.04)
+    assert names  # the registry knows the traffic predicates
+
+
+def test_vehicle_axes_count_the_nesting_that_is_left_per_ego(rules):
+    r_i2 = rules.rules["R_I2"].body.child
+    assert vehicle_axes([r_i2], rules) == 2  # forall x, and in_congestion's exists>=3 y
+    shared = frozenset(n for n in _quantifiers(rules, r_i2) if isinstance(n, s.Exists))
+    assert vehicle_axes([r_i2], rules, shared) == 1
+    assert vehicle_axes([rules.rules["R_I6"].body.child], rules) == 0
+
+
+def _quantifiers(rules, f):
+    out = []
+
+    def walk(node):
+        if isinstance(node, (s.Forall, s.Exists)):
+            out.append(node)
+        if isinstance(node, s.Call) and node.name in rules.defs:
+            walk(rules.defs[node.name].body)
+        for k in ("child", "left", "right", "body"):
+            if isinstance(getattr(node, k, None), s.Formula):
+                walk(getattr(node, k))
+
+    walk(f)
+    return out
+
+
+@pytest.mark.parametrize("budget, axes", [(1, 1), (30_000, 1), (BUDGET, 1), (BUDGET, 2)])
+def test_batches_hold_every_ego_once_within_the_budget(budget, axes):
+    tr = recording(0)[0].traffic
+    egos = np.arange(tr.num_vehicles)[::2]
+    parts = batches(tr, egos, axes, budget)
+    assert sorted(np.concatenate(parts).tolist()) == egos.tolist()
+    for part in parts:
+        eb = ego_batch(recording(0)[0], part)
+        E, N, T = eb.trace.present.shape
+        assert len(part) == 1 or E * N ** axes * T <= budget
+        assert T == tr.count[part].max() and (eb.length == tr.count[part]).all()
+
+
+def test_each_ego_of_a_batch_holds_the_vehicles_of_its_own_trace():
+    scenario = recording(2)[1]
+    tr = scenario.traffic
+    part = np.arange(0, tr.num_vehicles, 5)
+    eb = ego_batch(scenario, part)
+    for i, k in enumerate(part):  # a loop over a few egos of a test
+        et = ego_trace(scenario, int(k))
+        n, N = int(eb.length[i]), len(et.other_ids)
+        np.testing.assert_array_equal(eb.trace.present[i, :N, :n], et.trace.present)
+        assert not eb.trace.present[i, N:].any() and not eb.trace.present[i, :, n:].any()
+        for name in ("x", "vx", "hx", "length"):
+            np.testing.assert_array_equal(eb.trace.others[name][i, :N, :n], et.trace.others[name])
+            np.testing.assert_array_equal(eb.trace.signals[name][i, :n], et.trace.signals[name])
