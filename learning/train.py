@@ -219,18 +219,19 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     critic = Critic(value_scale=args.value_scale)
     optimizer = make_optimizer(critic, args.lr, args.weight_decay)
 
-    # The input first: a run folder is made only for a run that can start.
+    # A run that is there is refused before any traffic is read or generated; then the input: a
+    # run folder is made only for a run that can start.
+    started = (run / "checkpoint.pt").exists()
+    if started and not args.resume:
+        raise UsageError(f"{run} already holds a run: --resume continues it, or choose another --out")
     traffic = scenarios if scenarios is not None else (
         read_traffic(args.scenarios) if args.scenarios is not None else training_traffic(args.seed))
     run.mkdir(parents=True, exist_ok=True)
     lock = lock_run(run)  # held until the run ends
     for stale in run.glob(".*.tmp*"):  # what a killed process was writing
         stale.unlink(missing_ok=True)
-    started = (run / "checkpoint.pt").exists()
-    if args.resume and started:
+    if started:
         step = resume_from(run, config, critic, optimizer, rng)
-    elif started:
-        raise UsageError(f"{run} already holds a run: --resume continues it, or choose another --out")
     else:  # nothing to resume (a run stopped before its first checkpoint): start afresh
         write_metrics(run / "metrics.csv", [])
         step = 0

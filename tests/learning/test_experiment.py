@@ -27,7 +27,9 @@ def tiny(tmp_path_factory):
     return out, config, results, lines
 
 
+# Both tests of the tiny experiment run in one test process, which computes the fixture once.
 @pytest.mark.slow
+@pytest.mark.xdist_group("tiny_experiment")
 def test_tiny_experiment_writes_results_and_figures(tiny):
     out, config, results, lines = tiny
     on_disk = json.loads((out / "results.json").read_text())
@@ -55,6 +57,7 @@ def test_tiny_experiment_writes_results_and_figures(tiny):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("tiny_experiment")
 def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
     from dataclasses import replace
 
