@@ -24,6 +24,7 @@ from stlkit.lang import syntax as s
 from stlkit.lang.horizon import future_reach
 from stlkit.lang.program import RuleSet
 from stlkit.lang.registry import Trace
+from stlkit.traffic.predicates import REGISTRY
 from stlkit.traffic.traces import first_row, rotated_boxes, window_signals
 from stlkit.traffic.world import Scenario, Traffic
 
@@ -35,9 +36,48 @@ BUDGET = 200_000
 
 
 def batchable(bodies: list[s.Formula], rules: RuleSet, dt: float, params=None) -> bool:
-    """Whether every body looks only into the past, so that a batch gives each ego's own values."""
+    """Whether a batch gives each ego its own values: every body looks only into the past, and
+    reads only the traffic world's own predicates and signals, which work sample by sample and
+    vehicle by vehicle (a plugin's function might look along time or across the vehicles, and
+    see the padding)."""
     names = rules.names(rules.registry, params)
-    return all(future_reach(b, dt, names) == 0 for b in bodies)
+    return all(future_reach(b, dt, names) == 0 for b in bodies) and all(_built_in(b, rules) for b in bodies)
+
+
+def _built_in(f: s.Formula, rules: RuleSet) -> bool:
+    """Whether f (defs followed) calls only built-in traffic predicates and reads only built-in
+    signals or the input's own columns."""
+    registry = rules.registry
+    seen: set[str] = set()
+
+    def expr(e) -> bool:
+        match e:
+            case s.Signal(name, _):
+                spec = registry.signals.get(name)
+                return spec is None or spec.fn is None or spec is REGISTRY.signals.get(name)
+            case s.Neg(child):
+                return expr(child)
+            case s.BinOp(_, left, right):
+                return expr(left) and expr(right)
+            case s.Func(_, args):
+                return all(expr(a) for a in args)
+        return True
+
+    def walk(node) -> bool:
+        match node:
+            case s.Compare(left, _, right):
+                return expr(left) and expr(right)
+            case s.Call(name, _) if name in rules.defs:
+                if name in seen:
+                    return True
+                seen.add(name)
+                return walk(rules.defs[name].body)
+            case s.Call(name, _):
+                return registry.predicates.get(name) is REGISTRY.predicates.get(name)
+        return all(walk(getattr(node, k)) for k in ("child", "left", "right", "body")
+                   if isinstance(getattr(node, k, None), s.Formula))
+
+    return walk(f)
 
 
 def vehicle_axes(bodies: list[s.Formula], rules: RuleSet, shared: frozenset = frozenset()) -> int:

@@ -80,11 +80,30 @@ def test_a_highd_recording_in_batches_reads_its_boxes_and_columns(rules, monkeyp
 
 
 def test_a_rule_that_looks_ahead_is_judged_ego_by_ego(rules):
-    names = rules.names(rules.registry)
     ahead = parse_formula("forall x: left_of(x, ego) -> F[0, 1 s] in_rightmost_lane(ego)")
     assert not batchable([ahead], rules, 0.04)
-    assert batchable([rules.rules[n].body.child for n in ("R_G1", "R_I2", "R_I6")], rules, 0.04)
-    assert names  # the registry knows the traffic predicates
+    assert batchable([rules.rules[n].body.child for n in ("R_G1", "R_I2", "R_I6", "CLOSE", "SLOW")], rules, 0.04)
+
+
+def test_a_plugins_predicate_or_signal_is_judged_ego_by_ego(tmp_path):
+    """A plugin's function may look along time or across vehicles, and would see the padding."""
+    from stlkit.traffic.plugins import load_plugins
+    from stlkit.traffic.predicates import REGISTRY
+
+    plugin = tmp_path / "mine.py"
+    plugin.write_text("import numpy as np\nimport stlkit\nREGISTRY = stlkit.Registry()\n\n"
+                      "@REGISTRY.predicate('vehicle')\ndef ahead_of_the_mean(ctx, a):\n"
+                      "    return a.x - np.nanmean(a.x, axis=-1, keepdims=True)\n\n"
+                      "@REGISTRY.signal('m')\ndef x_twice(ctx, v):\n    return 2 * v.x\n")
+    registry = load_plugins([str(plugin)], REGISTRY, entry_points=False)
+    path = tmp_path / "mine.stl"
+    path.write_text('rule MEAN "a plugin predicate" (test):\n    G(ahead_of_the_mean(ego) | speed > 0 m/s)\n'
+                    'rule TWICE "a plugin signal" (test):\n    G(x_twice > 0 m)\n'
+                    'rule SPEED "built-in only" (test):\n    G(speed > 0 m/s)\n')
+    rs = load_rules(path, registry=registry)
+    body = {n: rs.rules[n].body.child for n in rs.rules}
+    assert not batchable([body["MEAN"]], rs, 0.04) and not batchable([body["TWICE"]], rs, 0.04)
+    assert batchable([body["SPEED"]], rs, 0.04)
 
 
 def test_vehicle_axes_count_the_nesting_that_is_left_per_ego(rules):
