@@ -288,7 +288,7 @@ def _previous(x: np.ndarray, before: np.ndarray | None = None) -> np.ndarray:
     """P: the previous sample's value, and +inf where there is none: at t = 0, and where the
     previous sample is not observed but this one is (a vehicle's first sample), by the same weak
     convention. `before` (..., 1): the value just before the trace (a shared history's last)."""
-    if before is None or before.shape[-1] == 0:
+    if before is None or before.shape[-1] == 0 or x.shape[-1] == 0:
         prev = w.shift(x, -1, np.inf)
     else:
         shape = np.broadcast_shapes(x.shape, before.shape[:-1] + x.shape[-1:])

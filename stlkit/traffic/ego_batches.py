@@ -107,16 +107,18 @@ class BatchCut:
     col: np.ndarray  # (r,) column (sample after the ego's first) of each row taken
     rows: np.ndarray  # (r,) the rows taken
     present: np.ndarray  # (E, N, T) bool
+    flat: np.ndarray  # (r,) flat index of each row taken in the (E, N, T) arrays
 
     def dense(self, values: np.ndarray) -> np.ndarray:
         """(R,) row values -> (E, N, T), NaN where a vehicle is absent."""
         return self.spread(values[self.rows])
 
     def spread(self, taken: np.ndarray) -> np.ndarray:
-        """(r,) values of the rows taken, in their order -> (E, N, T)."""
-        a = np.full(self.present.shape, np.nan)
-        a[self.ego, self.slot, self.col] = taken
-        return a
+        """(r,) values of the rows taken, in their order -> (E, N, T). One flat index is four times
+        faster to scatter through than three."""
+        a = np.full(self.present.size, np.nan)
+        a[self.flat] = taken
+        return a.reshape(self.present.shape)
 
     def per_vehicle(self, values: np.ndarray) -> np.ndarray:
         """(K,) values per vehicle of the traffic -> (E, N, 1), NaN in padding slots."""
@@ -153,9 +155,10 @@ def _cut(tr: Traffic, egos: np.ndarray, vehicles: np.ndarray, T: int) -> BatchCu
     col = first + within - t0[ego, 0]
     k = ks.ravel()[pair]
     rows = tr.offsets[k] + (first - tr.start[k]) + within
-    present = np.zeros((E, N, T), dtype=bool)
-    present[ego, slot, col] = True
-    return BatchCut(vehicles, ego, slot, col, rows, present)
+    flat = (ego * N + slot) * T + col
+    present = np.zeros(E * N * T, dtype=bool)
+    present[flat] = True
+    return BatchCut(vehicles, ego, slot, col, rows, present.reshape(E, N, T), flat)
 
 
 def _around(tr: Traffic, egos: np.ndarray) -> np.ndarray:

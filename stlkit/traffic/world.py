@@ -12,6 +12,7 @@ the data. `Traffic.window` cuts out the dense [N, T] arrays of a time window whe
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -166,9 +167,14 @@ class Cut:
 
     def spread(self, taken: np.ndarray) -> np.ndarray:
         """(r,) values of the rows taken, in their order -> (N, T), NaN where a vehicle is absent."""
-        a = np.full(self.present.shape, np.nan)
-        a[self.slot, self.col] = taken
-        return a
+        a = np.full(self.present.size, np.nan)
+        a[self.flat] = taken  # one flat index scatters faster than two
+        return a.reshape(self.present.shape)
+
+    @functools.cached_property
+    def flat(self) -> np.ndarray:
+        """(r,) flat index of each row taken in the (N, T) arrays."""
+        return self.slot * self.present.shape[1] + self.col
 
     def per_vehicle(self, values: np.ndarray) -> np.ndarray:
         """(K,) values per vehicle of the traffic -> (N, 1), for the vehicles of the cut."""
