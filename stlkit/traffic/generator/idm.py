@@ -44,7 +44,7 @@ def acceleration(v: np.ndarray, v0: np.ndarray, T: np.ndarray, s0: np.ndarray, a
     a_cah = _constant_acceleration_heuristic(v, s, dv, np.minimum(a_lead, a_max))
     cool = (1.0 - COOLNESS) * a_idm + COOLNESS * (a_cah + b * np.tanh((a_idm - a_cah) / b))
     # Following an accelerating leader never drives anyone faster than the free road would.
-    return np.clip(np.where(a_idm >= a_cah, a_idm, cool), -B_MAX, a_free)
+    return np.minimum(np.maximum(np.where(a_idm >= a_cah, a_idm, cool), -B_MAX), a_free)  # np.clip, fewer calls
 
 
 def _constant_acceleration_heuristic(v: np.ndarray, s: np.ndarray, dv: np.ndarray, a_l: np.ndarray) -> np.ndarray:

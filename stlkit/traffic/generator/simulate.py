@@ -98,7 +98,7 @@ class LaneIndex:
     def _at(self, j: np.ndarray, lane: np.ndarray) -> np.ndarray:
         if len(self.key) == 0:
             return np.full(np.shape(j), -1)
-        jj = np.clip(j, 0, len(self.key) - 1)
+        jj = np.minimum(np.maximum(j, 0), len(self.key) - 1)  # np.clip, without its overhead per call
         hit = (j >= 0) & (j < len(self.key)) & (self.lane[jj] == lane)
         return np.where(hit, self.veh[jj], -1)
 
@@ -238,6 +238,13 @@ class Simulation:
         a_lead = np.where(has, on.acc[lj], on.a_max[f])
         return idm.acceleration(on.v[f], on.v0[f], on.T[f], on.s0[f], on.a_max[f], on.b[f], gap, dv, a_lead)
 
+    def _follow_each(self, pairs: list[tuple[np.ndarray, np.ndarray]]) -> list[np.ndarray]:
+        """`_follow` of several (followers, leaders) pairs in one evaluation of the IDM, which works
+        element by element: the same values as one call per pair, for a fraction of the calls."""
+        sizes = np.cumsum([len(f) for f, _ in pairs])[:-1]
+        a = self._follow(np.concatenate([f for f, _ in pairs]), np.concatenate([lead for _, lead in pairs]))
+        return np.split(a, sizes)
+
     def _gap(self, back: np.ndarray, front: np.ndarray) -> np.ndarray:
         """Bumper-to-bumper gap [m] from vehicles `back` to `front`; inf where either is −1."""
         on = self.on
@@ -253,11 +260,11 @@ class Simulation:
         leader's speed (at most comfortably), as the European rule asks.
         """
         on = self.on
-        a = self._follow(c, lead)
         left = index.ahead(lane + 1, on.x[c])
+        a, behind_left = self._follow_each([(c, lead), (c, left)])
         lj = np.where(left >= 0, left, 0)
         slower_left = (left >= 0) & (on.v[lj] > V_CRIT) & (on.v[c] > on.v[lj]) & (self._gap(c, left) > 0)
-        limit = np.maximum(self._follow(c, left), -on.b[c])
+        limit = np.maximum(behind_left, -on.b[c])
         return np.where(slower_left, np.minimum(a, limit), a)
 
     def _change_lanes(self, index: LaneIndex, a: np.ndarray, lead: np.ndarray, braking: np.ndarray,
@@ -274,10 +281,9 @@ class Simulation:
         a_c_new = self._lane_accel(c, m, new_lead, index)
         n_has, o_has = new_follow >= 0, old_follow >= 0
         nj, oj = np.where(n_has, new_follow, 0), np.where(o_has, old_follow, 0)
-        a_n = np.where(n_has, self._follow(nj, new_lead), 0.0)
-        a_n_new = np.where(n_has, self._follow(nj, c), 0.0)
-        a_o = np.where(o_has, self._follow(oj, c), 0.0)
-        a_o_new = np.where(o_has, self._follow(oj, old_lead), 0.0)
+        a_n, a_n_new, a_o, a_o_new = self._follow_each([(nj, new_lead), (nj, c), (oj, c), (oj, old_lead)])
+        a_n, a_n_new = np.where(n_has, a_n, 0.0), np.where(n_has, a_n_new, 0.0)
+        a_o, a_o_new = np.where(o_has, a_o, 0.0), np.where(o_has, a_o_new, 0.0)
         lj = np.where(new_lead >= 0, new_lead, 0)
         ok = mobil.safe(self._gap(c, new_lead), self._gap(new_follow, c), on.v[c],
                         np.where(new_lead >= 0, on.v[lj], np.inf), np.where(n_has, on.v[nj], 0.0),
