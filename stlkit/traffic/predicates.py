@@ -52,8 +52,9 @@ def predicate(*kinds, **options):
 
 
 def scaled(raw: np.ndarray, scale: float) -> np.ndarray:
+    """raw / scale clipped to [-1, 1]; NaN stays NaN. One clip pass is faster than a max and a min."""
     out = np.multiply(raw, 1.0 / scale)
-    return np.minimum(np.maximum(out, -1.0, out=out), 1.0, out=out)
+    return np.clip(out, -1.0, 1.0, out=out)
 
 
 # --------------------------------------------------------------------------- geometry
