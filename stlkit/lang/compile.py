@@ -121,17 +121,21 @@ class Evaluator:
     params: Mapping[str, float]
     _fn: Fn = field(repr=False)
 
-    def __call__(self, trace: Trace | Mapping[str, np.ndarray], history: Context | None = None) -> np.ndarray:
+    def __call__(self, trace: Trace | Mapping[str, np.ndarray], history: Context | None = None,
+                 running=None) -> np.ndarray:
         """Robustness at every sample of the trace.
 
         `history` (from `self.history(trace)`) holds samples just before `trace` that every trace
         of its batch shares: the past operators read them as if they were joined in front, and
         what depends on them alone is computed once per history, however often it is passed. This
         is exact where no past operator's operand looks into the future (`horizon.shares_history`).
+
+        `running` (a `stlkit.lang.running.Running`): the trace is the window of an online monitor
+        ending at its newest frame, and unbounded past windows read their running values there.
         """
         if not isinstance(trace, Trace):
             trace = Trace(trace)
-        out = np.asarray(self._fn(Context(trace, self.params, history=history)), dtype=float)
+        out = np.asarray(self._fn(Context(trace, self.params, history=history, running=running)), dtype=float)
         return np.broadcast_to(out, _batch_shape(trace) + (trace.length,)).copy()
 
     def history(self, trace: Trace | Mapping[str, np.ndarray]) -> Context:
@@ -490,7 +494,11 @@ def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None, cut_off: float |
 
     combine = np.minimum if is_min else np.maximum
 
+    key = object()  # this node, for the running values of an online monitor
+
     def observed(ctx):
+        if past and hi is None and ctx.running is not None:
+            return ctx.running.window_values(key, child(ctx), lo, is_min)
         if past and ctx.history is not None:
             return observed_after_history(ctx)
         x, h = child(ctx), 0

@@ -15,7 +15,7 @@ from stlkit.lang import syntax as s
 from stlkit.lang.compile import Env, samples
 from stlkit.lang.semantics import Names
 
-__all__ = ["past_reach", "future_reach", "shares_history"]
+__all__ = ["past_reach", "future_reach", "shares_history", "unbounded_past_looking_ahead"]
 
 
 #: The temporal operators that look one way, by kind: windows, the binary one, the one-sample step.
@@ -23,9 +23,13 @@ _PAST = ((s.Historically, s.Once), s.Since, s.Previous)
 _FUTURE = ((s.Always, s.Eventually), s.Until, s.Next)
 
 
-def past_reach(f: s.Formula, dt: float, names: Names) -> float:
-    """How many samples before t the robustness of `f` at t depends on; math.inf when unbounded."""
-    return _reach(f, dt, names, _PAST, _FUTURE)
+def past_reach(f: s.Formula, dt: float, names: Names, running: bool = False) -> float:
+    """How many samples before t the robustness of `f` at t depends on; math.inf when unbounded.
+
+    running: the samples an online monitor must keep when unbounded `O` and `H` keep a running
+    value (`stlkit.lang.running`): such a window adds only what its operand reaches.
+    """
+    return _reach(f, dt, names, _PAST, _FUTURE, running)
 
 
 def future_reach(f: s.Formula, dt: float, names: Names) -> float:
@@ -33,9 +37,10 @@ def future_reach(f: s.Formula, dt: float, names: Names) -> float:
     return _reach(f, dt, names, _FUTURE, _PAST)
 
 
-def _reach(f: s.Formula, dt: float, names: Names, ahead: tuple, behind: tuple) -> float:
+def _reach(f: s.Formula, dt: float, names: Names, ahead: tuple, behind: tuple, running: bool = False) -> float:
     """The reach of `f` in the direction of the operators `ahead`: they add their window to it, the
-    operators `behind` move their operand's reach back towards t by their window's near end."""
+    operators `behind` move their operand's reach back towards t by their window's near end
+    (`running`: see `past_reach`)."""
     env = Env(names, float(dt), {})  # the compiler's own conversion of bounds into samples
     windows, binary, step = ahead
     back_windows, back_binary, back_step = behind
@@ -43,7 +48,9 @@ def _reach(f: s.Formula, dt: float, names: Names, ahead: tuple, behind: tuple) -
     def reach(node) -> float:
         if isinstance(node, windows):
             hi = samples(node, node.hi, env)
-            return math.inf if hi is None else hi + reach(node.child)
+            if hi is None:
+                return reach(node.child) if running else math.inf
+            return hi + reach(node.child)
         if isinstance(node, binary):
             hi = samples(node, node.hi, env)
             return math.inf if hi is None else hi + max(reach(node.left), reach(node.right))
@@ -84,3 +91,29 @@ def shares_history(f: s.Formula, dt: float, names: Names) -> bool:
         return all(ok(o) for o in operands(node))
 
     return ok(f)
+
+
+def unbounded_past_looking_ahead(f: s.Formula, dt: float, names: Names) -> s.Formula | None:
+    """The first unbounded `O` or `H` whose operand looks into the future: its running value would
+    need operand values that are not final yet. None when there is none."""
+    def operands(node) -> list:
+        if isinstance(node, s.Call) and node.name in names.defs:
+            return [names.defs[node.name].body]
+        return [getattr(node, k) for k in ("child", "left", "right", "body") if isinstance(getattr(node, k, None),
+                                                                                         s.Formula)]
+
+    def find(node):
+        if isinstance(node, (s.Historically, s.Once)) and math.isinf(bound_seconds(node)) \
+                and future_reach(node.child, dt, names) > 0:
+            return node
+        for o in operands(node):
+            hit = find(o)
+            if hit is not None:
+                return hit
+        return None
+
+    def bound_seconds(node) -> float:
+        hi = samples(node, node.hi, Env(names, float(dt), {}))
+        return math.inf if hi is None else float(hi)
+
+    return find(f)

@@ -268,6 +268,9 @@ class Context:
     #: The samples just before the trace, shared by every trace of a batch (the executed history
     #: of a planner's candidates): past operators read it; see `stlkit.lang.compile.Evaluator`.
     history: Context | None = field(default=None, repr=False)
+    #: The running values of unbounded past windows when a trace is evaluated one newest frame
+    #: at a time (`stlkit.lang.running.Running`, an online monitor's); None: the trace is whole.
+    running: Any = field(default=None, repr=False)
 
     @property
     def world(self) -> Any:

@@ -13,8 +13,12 @@ window, so no window mixes two vehicles. Each frame evaluates every rule with th
 evaluator on its own window (its own K), so the cost of a frame is O(K · vehicles) whatever the
 length of the history, and the values are those of `check` on the same trace: the window holds
 every sample the value depends on. The robustness of the rule so far, the minimum of everything
-reported (unbounded `G`), is O(1) state. Unbounded windows inside a body (`O[0, inf]`, `H`,
-`S` without bound, `F`, `U` without bound) would need the whole history and are refused.
+reported (unbounded `G`), is O(1) state, and so is an unbounded `O` or `H` inside a body
+(`stlkit.lang.running`): its running max or min, to which each frame adds its operand's value at
+that frame; such a rule's trace holds every slot, so that the running values keep their
+vehicles. Other unbounded windows inside a body (`S` without bound, `F`, `G`, `U` without bound,
+and `O` or `H` of an operand that looks into the future) would need the whole history or the
+whole future and are refused.
 """
 
 from __future__ import annotations
@@ -25,9 +29,10 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from stlkit.errors import UsageError
-from stlkit.lang.horizon import future_reach, past_reach
+from stlkit.lang.horizon import future_reach, past_reach, unbounded_past_looking_ahead
 from stlkit.lang.program import RuleSet, judged_body
 from stlkit.lang.registry import Trace
+from stlkit.lang.running import Running
 from stlkit.traffic.monitor import CompiledRule, compile_rules
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.traces import first_row, vehicle_signals
@@ -62,12 +67,19 @@ class Monitor:
         self._compiled: list[CompiledRule] = compile_rules(self.rules, self.names, self.dt, params)
         self.delay: dict[str, int] = {}
         self._window: dict[str, int] = {}
+        self._unbounded: set[str] = set()  # rules with unbounded O or H: running values, every slot in the trace
         for rule in self._compiled:
             body = judged_body(self.rules.rules[rule.name].body)
-            past, future = past_reach(body, self.dt, known), future_reach(body, self.dt, known)
-            if math.isinf(past) or math.isinf(future):
-                raise UsageError(f"rule {rule.name} has an unbounded window inside it; online monitoring needs "
-                                 f"bounded windows (past reach {past:g}, future reach {future:g} samples)")
+            past, future = past_reach(body, self.dt, known, running=True), future_reach(body, self.dt, known)
+            ahead = unbounded_past_looking_ahead(body, self.dt, known)
+            if math.isinf(past) or math.isinf(future) or ahead is not None:
+                why = (f"its unbounded {type(ahead).__name__} reads an operand that looks into the future"
+                       if ahead is not None else f"past reach {past:g}, future reach {future:g} samples")
+                raise UsageError(f"rule {rule.name} has a window inside it that online monitoring cannot keep ({why}); "
+                                 "it keeps bounded windows, and unbounded O and H of operands that look only "
+                                 "into the past")
+            if math.isinf(past_reach(body, self.dt, known)):
+                self._unbounded.add(rule.name)
             self.delay[rule.name] = int(future)
             self._window[rule.name] = int(past + future) + 1
         self._K = max(self._window.values(), default=1)
@@ -83,6 +95,10 @@ class Monitor:
         self._others = np.full((C, 0, K), np.nan)  # (C, S, K) ring over time, one row per slot
         self._seen = np.zeros((0, K), dtype=bool)  # (S, K) which slot holds a vehicle at which frame
         self._slot_ids = np.zeros(0, dtype=np.int64)  # (S,) the id a slot holds, or last held
+        self._fresh = np.zeros(0, dtype=np.int64)  # slots given to a new vehicle at the newest frame
+        if self._unbounded:
+            self._grow(2)  # at least two slots: an axis of length 1 is then one a value does not depend on
+        self._running = {name: Running(self._window[name]) for name in self._unbounded}
         self.so_far = {name: math.inf for name in self.names}  # min of everything reported
 
     def step(self, ego: Mapping[str, float], others: Mapping[str, np.ndarray] | None = None) -> dict[str, float]:
@@ -96,7 +112,7 @@ class Monitor:
         self._ego[:, col] = _fields(ego, "the ego")
         ids, values = _vehicles(others)
         self._place(ids, values, col)
-        traces: dict[int, Trace] = {}  # rules with windows of one length share a trace and its signals
+        traces: dict[tuple[int, bool], Trace] = {}  # rules with windows of one length share a trace and its signals
         return {rule.name: self._value(rule, traces) for rule in self._compiled}
 
     def _place(self, ids: np.ndarray, values: np.ndarray, col: int) -> None:
@@ -118,6 +134,7 @@ class Monitor:
             self._grow(new - len(free))
             free = np.flatnonzero(~self._seen.any(axis=1))
         slots[~known] = free[:new]
+        self._fresh = slots[~known]
         self._slot_ids[slots[~known]] = ids[~known]
         if new:  # a reused slot forgets its previous occupant entirely
             self._others[:, slots[~known], :] = np.nan
@@ -133,25 +150,30 @@ class Monitor:
 
     # ------------------------------------------------------------------ evaluation
 
-    def _value(self, rule: CompiledRule, traces: dict[int, Trace]) -> float:
+    def _value(self, rule: CompiledRule, traces: dict[tuple[int, bool], Trace]) -> float:
         name, delay = rule.name, self.delay[rule.name]
         if self.frame < delay:
             return math.nan
         T = min(self._window[name], self.frame + 1)
-        if T not in traces:
-            traces[T] = self._trace(T)
-        out = np.asarray(rule.evaluate(traces[T]), dtype=float)
+        running = self._running.get(name)
+        every = running is not None  # running values are kept per slot: the trace holds every slot
+        if (T, every) not in traces:
+            traces[(T, every)] = self._trace(T, every)
+        if running is not None:
+            running.begin(self.frame, len(self._slot_ids), self._fresh)
+        out = np.asarray(rule.evaluate(traces[(T, every)], running=running), dtype=float)
         value = float(out[..., out.shape[-1] - 1 - delay])
         value = float(np.clip(value, -1.0, 1.0)) if rule.scaled else value
         if not math.isnan(value):
             self.so_far[name] = min(self.so_far[name], value)
         return value
 
-    def _trace(self, T: int) -> Trace:
-        """The trace of the last T frames: ego (T,) and the vehicles seen in them (N, T)."""
+    def _trace(self, T: int, every_slot: bool = False) -> Trace:
+        """The trace of the last T frames: ego (T,) and the vehicles seen in them (N, T), or every
+        slot (S, T) in slot order."""
         cols = (self.frame - T + 1 + np.arange(T)) % self._K  # (T,) ring columns, oldest first
         seen = self._seen[:, cols]  # (S, T)
-        rows = np.flatnonzero(seen.any(axis=1))  # (N,)
+        rows = np.arange(len(seen)) if every_slot else np.flatnonzero(seen.any(axis=1))  # (N,)
         present = seen[rows]
         others = self._others[:, rows][:, :, cols]  # (C, N, T)
         ego = self._ego[:, cols][:, None, :]  # (C, 1, T)

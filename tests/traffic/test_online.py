@@ -80,8 +80,16 @@ rule FIRST "judged at the first frame" (test):
     F[0.4 s, 0.8 s](speed > 20 m/s)
 rule AGO "a past window inside a quantifier" (test):
     G(forall x: O[0.2 s, 1 s](x.speed > ego.speed) -> in_front_of(ego, x) | !in_front_of(ego, x))
-rule OPEN "an unbounded past window" (test):
-    G(O(speed > 30 m/s) -> speed > 0 m/s)
+rule OPEN "an unbounded past window of the ego" (test):
+    G(O(speed > 18.3 m/s) -> speed > 18.1 m/s)
+rule EVER "unbounded past windows of every vehicle, one opening late" (test):
+    G(forall x: H[0.4 s, inf](!left_of(x, ego)) | O(cut_in(x, ego)) | speed > 28 m/s)
+rule NESTED "an unbounded window under a bounded one" (test):
+    G(O[0, 0.4 s](H(lane >= 1)) | P(speed > 29 m/s))
+rule LOOKS_AHEAD "an unbounded past window of an operand that looks ahead" (test):
+    G(O(F[0, 0.2 s](speed > 30 m/s)) -> speed > 0 m/s)
+rule SINCE "an unbounded since" (test):
+    G(speed > 20 m/s S lane >= 1)
 """
 
 
@@ -114,9 +122,41 @@ def test_a_rule_of_another_form_is_judged_frame_by_frame_as_check_judges_it(rule
     np.testing.assert_array_equal(values["FIRST"][20:], trace[:-20])
 
 
-def test_an_unbounded_window_inside_a_rule_is_refused(rules):
-    with pytest.raises(UsageError, match="rule OPEN has an unbounded window inside it"):
-        Monitor(rules, ["OPEN"], dt=0.04, road=recording(0).road)
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(st.integers(0, 3), st.floats(0.0, 1.0))
+def test_unbounded_past_windows_keep_running_values_equal_to_the_offline_trace(rules, seed, which):
+    """O and H since the first frame, of the ego and of every vehicle (whose slots are reused as
+    vehicles pass), one that opens 0.4 s back, and one under a bounded window: every frame as
+    `check` gives it, with state that does not grow with the history."""
+    sc = recording(seed)
+    ego = int(sc.traffic.ids[min(int(which * sc.traffic.num_vehicles), sc.traffic.num_vehicles - 1)])
+    names = ["OPEN", "EVER", "NESTED"]
+    m, values = online(sc, ego, rules, names)
+    assert m.delay == dict.fromkeys(names, 0)
+    assert m._window == {"OPEN": 1, "EVER": 1, "NESTED": 11}  # O[0, 0.4 s] at 25 Hz and its newest frame
+    for v in check(sc, rules, ego=[ego], rule_names=names):
+        np.testing.assert_array_equal(values[v.rule], v.trace, err_msg=v.rule)
+
+
+def test_a_long_ego_keeps_each_passing_vehicles_running_value_apart(rules):
+    sc = recording(1)
+    ego = int(sc.traffic.ids[np.argmax(sc.traffic.count)])
+    names = ["OPEN", "EVER", "NESTED"]
+    m, values = online(sc, ego, rules, names)
+    for v in check(sc, rules, ego=[ego], rule_names=names):
+        np.testing.assert_array_equal(values[v.rule], v.trace, err_msg=v.rule)
+        assert (v.trace < 0).any() and (v.trace > 0).any(), v.rule  # each rule both kept and broken here
+    passing = len(set().union(*(set(o["id"].tolist()) for _, o in frames(sc, ego))))
+    assert (m._slot_ids >= 0).sum() < passing  # slots were reused, their running values started afresh
+
+
+@pytest.mark.parametrize("name, why", [("LOOKS_AHEAD", "its unbounded Once reads an operand that looks into the future"),
+                                       ("SINCE", "past reach inf")])
+def test_a_window_that_online_monitoring_cannot_keep_is_refused(rules, name, why):
+    with pytest.raises(UsageError, match=f"rule {name} has a window inside it that online monitoring cannot keep "
+                                         f"\\({why}"):
+        Monitor(rules, [name], dt=0.04, road=recording(0).road)
 
 
 def test_a_frame_without_a_field_is_refused():
