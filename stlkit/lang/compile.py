@@ -532,7 +532,11 @@ def _until(f: s.Formula, left: Fn, right: Fn, lo: int, hi: int | None, cut_off: 
         (phi, h), (psi, _) = _joined(left, ctx), _joined(right, ctx)
         return *np.broadcast_arrays(phi, psi), h
 
+    key = object()  # this node, for the running values of an online monitor
+
     def evaluate(ctx):
+        if past and hi is None and ctx.running is not None:
+            return ctx.running.since_values(key, left(ctx), right(ctx), lo)
         phi, psi, h = operands(ctx)
         if h:
             return _evaluate(phi, psi)[..., h:]

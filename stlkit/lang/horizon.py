@@ -26,8 +26,8 @@ _FUTURE = ((s.Always, s.Eventually), s.Until, s.Next)
 def past_reach(f: s.Formula, dt: float, names: Names, running: bool = False) -> float:
     """How many samples before t the robustness of `f` at t depends on; math.inf when unbounded.
 
-    running: the samples an online monitor must keep when unbounded `O` and `H` keep a running
-    value (`stlkit.lang.running`): such a window adds only what its operand reaches.
+    running: the samples an online monitor must keep when unbounded `O`, `H` and `S` keep a
+    running value (`stlkit.lang.running`): such a window adds only what its operands reach.
     """
     return _reach(f, dt, names, _PAST, _FUTURE, running)
 
@@ -53,7 +53,9 @@ def _reach(f: s.Formula, dt: float, names: Names, ahead: tuple, behind: tuple, r
             return hi + reach(node.child)
         if isinstance(node, binary):
             hi = samples(node, node.hi, env)
-            return math.inf if hi is None else hi + max(reach(node.left), reach(node.right))
+            if hi is None:
+                return max(reach(node.left), reach(node.right)) if running else math.inf
+            return hi + max(reach(node.left), reach(node.right))
         if isinstance(node, step):
             return 1 + reach(node.child)
         if isinstance(node, back_windows):
@@ -94,8 +96,8 @@ def shares_history(f: s.Formula, dt: float, names: Names) -> bool:
 
 
 def unbounded_past_looking_ahead(f: s.Formula, dt: float, names: Names) -> s.Formula | None:
-    """The first unbounded `O` or `H` whose operand looks into the future: its running value would
-    need operand values that are not final yet. None when there is none."""
+    """The first unbounded `O`, `H` or `S` whose operand looks into the future: its running value
+    would need operand values that are not final yet. None when there is none."""
     def operands(node) -> list:
         if isinstance(node, s.Call) and node.name in names.defs:
             return [names.defs[node.name].body]
@@ -103,8 +105,8 @@ def unbounded_past_looking_ahead(f: s.Formula, dt: float, names: Names) -> s.For
                                                                                          s.Formula)]
 
     def find(node):
-        if isinstance(node, (s.Historically, s.Once)) and math.isinf(bound_seconds(node)) \
-                and future_reach(node.child, dt, names) > 0:
+        if isinstance(node, (s.Historically, s.Once, s.Since)) and math.isinf(bound_seconds(node)) \
+                and any(future_reach(o, dt, names) > 0 for o in operands(node)):
             return node
         for o in operands(node):
             hit = find(o)

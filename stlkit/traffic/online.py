@@ -13,12 +13,12 @@ window, so no window mixes two vehicles. Each frame evaluates every rule with th
 evaluator on its own window (its own K), so the cost of a frame is O(K · vehicles) whatever the
 length of the history, and the values are those of `check` on the same trace: the window holds
 every sample the value depends on. The robustness of the rule so far, the minimum of everything
-reported (unbounded `G`), is O(1) state, and so is an unbounded `O` or `H` inside a body
-(`stlkit.lang.running`): its running max or min, to which each frame adds its operand's value at
-that frame; such a rule's trace holds every slot, so that the running values keep their
-vehicles. Other unbounded windows inside a body (`S` without bound, `F`, `G`, `U` without bound,
-and `O` or `H` of an operand that looks into the future) would need the whole history or the
-whole future and are refused.
+reported (unbounded `G`), is O(1) state, and so is an unbounded `O`, `H` or `S` inside a body
+(`stlkit.lang.running`): its running max, min or since-recurrence, to which each frame adds its
+operands' values at that frame; such a rule's trace holds every slot, so that the running
+values keep their vehicles. Other unbounded windows inside a body (`F`, `G`, `U` without bound,
+and `O`, `H` or `S` of an operand that looks into the future) would need the whole future and
+are refused.
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ class Monitor:
         self._compiled: list[CompiledRule] = compile_rules(self.rules, self.names, self.dt, params)
         self.delay: dict[str, int] = {}
         self._window: dict[str, int] = {}
-        self._unbounded: set[str] = set()  # rules with unbounded O or H: running values, every slot in the trace
+        self._unbounded: set[str] = set()  # rules with unbounded O, H or S: running values, every slot in the trace
         for rule in self._compiled:
             body = judged_body(self.rules.rules[rule.name].body)
             past, future = past_reach(body, self.dt, known, running=True), future_reach(body, self.dt, known)
@@ -76,8 +76,8 @@ class Monitor:
                 why = (f"its unbounded {type(ahead).__name__} reads an operand that looks into the future"
                        if ahead is not None else f"past reach {past:g}, future reach {future:g} samples")
                 raise UsageError(f"rule {rule.name} has a window inside it that online monitoring cannot keep ({why}); "
-                                 "it keeps bounded windows, and unbounded O and H of operands that look only "
-                                 "into the past")
+                                 "it keeps bounded windows, and unbounded O, H and S of operands that look "
+                                 "only into the past")
             if math.isinf(past_reach(body, self.dt, known)):
                 self._unbounded.add(rule.name)
             self.delay[rule.name] = int(future)

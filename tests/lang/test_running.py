@@ -68,13 +68,23 @@ unbounded = st.builds(wrapped, formulas(SIGNALS, DT, max_leaves=4, max_samples=3
                       st.integers(0, 50), st.sampled_from([s.Once, s.Historically]), st.sampled_from([0.0, DT, 2 * DT]))
 
 
-@given(st.one_of(unbounded, formulas(SIGNALS, DT, max_leaves=5, max_samples=4, predicates=PREDICATES,
-                                     quantifiers=True)),
+def since(f: s.Formula, g: s.Formula, lo: float) -> s.Formula:
+    return s.Since(lo, math.inf, f, g)
+
+
+unbounded_since = st.builds(since, formulas(SIGNALS, DT, max_leaves=3, max_samples=3, predicates=PREDICATES,
+                                            quantifiers=True),
+                            formulas(SIGNALS, DT, max_leaves=3, max_samples=3, predicates=PREDICATES, quantifiers=True),
+                            st.sampled_from([0.0, DT, 2 * DT]))
+
+
+@given(st.one_of(unbounded, unbounded_since, formulas(SIGNALS, DT, max_leaves=5, max_samples=4, predicates=PREDICATES,
+                                                      quantifiers=True)),
        vehicle_traces(["x", "v", "a", "b"], ["x", "v"], max_vehicles=3, min_length=1, max_length=12, nan=True))
 def test_running_values_give_the_offline_value_at_every_frame(phi, vt):
     """Random formulas, one of their subformulas (under quantifiers and temporal operators too) put
-    inside an unbounded O or H: each frame's value from its window and the running values equals
-    the offline value."""
+    inside an unbounded O or H, and unbounded S of random operands: each frame's value from its
+    window and the running values equals the offline value."""
     reg = vehicle_registry()
     names = Names(reg)
     K = past_reach(phi, DT, names, running=True)

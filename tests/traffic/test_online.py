@@ -88,8 +88,10 @@ rule NESTED "an unbounded window under a bounded one" (test):
     G(O[0, 0.4 s](H(lane >= 1)) | P(speed > 29 m/s))
 rule LOOKS_AHEAD "an unbounded past window of an operand that looks ahead" (test):
     G(O(F[0, 0.2 s](speed > 30 m/s)) -> speed > 0 m/s)
-rule SINCE "an unbounded since" (test):
-    G(speed > 20 m/s S lane >= 1)
+rule SINCE "an unbounded since of every vehicle" (test):
+    G(forall x: left_of(x, ego) -> !cut_in(x, ego) S[0.2 s, inf] (speed > 18.2 m/s))
+rule EVENTUALLY "an unbounded future window" (test):
+    G(F(speed > 30 m/s) | lane >= 0)
 """
 
 
@@ -127,14 +129,14 @@ def test_a_rule_of_another_form_is_judged_frame_by_frame_as_check_judges_it(rule
 @given(st.integers(0, 3), st.floats(0.0, 1.0))
 def test_unbounded_past_windows_keep_running_values_equal_to_the_offline_trace(rules, seed, which):
     """O and H since the first frame, of the ego and of every vehicle (whose slots are reused as
-    vehicles pass), one that opens 0.4 s back, and one under a bounded window: every frame as
-    `check` gives it, with state that does not grow with the history."""
+    vehicles pass), one that opens 0.4 s back, one under a bounded window, and an unbounded S of
+    every vehicle: every frame as `check` gives it, with state that does not grow with the history."""
     sc = recording(seed)
     ego = int(sc.traffic.ids[min(int(which * sc.traffic.num_vehicles), sc.traffic.num_vehicles - 1)])
-    names = ["OPEN", "EVER", "NESTED"]
+    names = ["OPEN", "EVER", "NESTED", "SINCE"]
     m, values = online(sc, ego, rules, names)
     assert m.delay == dict.fromkeys(names, 0)
-    assert m._window == {"OPEN": 1, "EVER": 1, "NESTED": 11}  # O[0, 0.4 s] at 25 Hz and its newest frame
+    assert m._window == {"OPEN": 1, "EVER": 1, "NESTED": 11, "SINCE": 1}  # O[0, 0.4 s] at 25 Hz, the newest frame
     for v in check(sc, rules, ego=[ego], rule_names=names):
         np.testing.assert_array_equal(values[v.rule], v.trace, err_msg=v.rule)
 
@@ -142,7 +144,7 @@ def test_unbounded_past_windows_keep_running_values_equal_to_the_offline_trace(r
 def test_a_long_ego_keeps_each_passing_vehicles_running_value_apart(rules):
     sc = recording(1)
     ego = int(sc.traffic.ids[np.argmax(sc.traffic.count)])
-    names = ["OPEN", "EVER", "NESTED"]
+    names = ["OPEN", "EVER", "NESTED", "SINCE"]
     m, values = online(sc, ego, rules, names)
     for v in check(sc, rules, ego=[ego], rule_names=names):
         np.testing.assert_array_equal(values[v.rule], v.trace, err_msg=v.rule)
@@ -152,7 +154,7 @@ def test_a_long_ego_keeps_each_passing_vehicles_running_value_apart(rules):
 
 
 @pytest.mark.parametrize("name, why", [("LOOKS_AHEAD", "its unbounded Once reads an operand that looks into the future"),
-                                       ("SINCE", "past reach inf")])
+                                       ("EVENTUALLY", "past reach 0, future reach inf")])
 def test_a_window_that_online_monitoring_cannot_keep_is_refused(rules, name, why):
     with pytest.raises(UsageError, match=f"rule {name} has a window inside it that online monitoring cannot keep "
                                          f"\\({why}"):
