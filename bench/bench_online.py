@@ -5,7 +5,8 @@
 Replays the ego of a generated recording that stays longest, frame by frame, through
 `stlkit.Monitor`, and prints frames per second for each rule alone and for the three together,
 with the mean number of vehicles around per frame and the monitor's window in samples. Then it
-repeats the three rules at the planner's 10 Hz.
+repeats the three rules at the planner's 10 Hz, and times a rule with an unbounded `O` over the
+first and the second half of the track.
 """
 
 from __future__ import annotations
@@ -47,6 +48,34 @@ def main() -> None:
     ten = Scenario(sc.road, resample(sc.traffic, 0.1), sc.source)
     fps, window = rate(ten, ["R_G1", "R_I2", "R_I6"])
     print(f"{'three rules, 10 Hz':<18} {fps:8.0f} frames/s  window {window}")
+    halves = running_halves(sc, ego)
+    print(f"{'EVER (unbounded O)':<18} {halves[0]:8.0f} frames/s in the first half of the track, {halves[1]:.0f} in "
+          "the second: the running values do not grow with the history")
+
+
+#: A rule with an unbounded past window over every vehicle: its state is a running value per slot.
+EVER = """rule EVER "every vehicle that ever cut in stays out of the lane ahead" (bench):
+    G(forall x: O(cut_in(x, ego)) -> !(in_same_lane(ego, x) & in_front_of(ego, x)) | keeps_safe_distance_prec(ego, x))
+"""
+
+
+def running_halves(scenario: Scenario, ego: int) -> tuple[float, float]:
+    """Frames per second of EVER over the first and the second half of the ego's frames."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "ever.stl"
+        path.write_text(EVER)
+        rules = load_rules(path)
+    replay = list(frames(scenario, ego))
+    m = Monitor(rules, ["EVER"], dt=scenario.traffic.dt, road=scenario.road)
+    half, stamps = len(replay) // 2, [time.perf_counter()]
+    for i, (e, others) in enumerate(replay):
+        m.step(e, others)
+        if i + 1 in (half, len(replay)):
+            stamps.append(time.perf_counter())
+    return half / (stamps[1] - stamps[0]), (len(replay) - half) / (stamps[2] - stamps[1])
 
 
 if __name__ == "__main__":

@@ -16,7 +16,8 @@ every sample the value depends on. The robustness of the rule so far, the minimu
 reported (unbounded `G`), is O(1) state, and so is an unbounded `O`, `H` or `S` inside a body
 (`stlkit.lang.running`): its running max, min or since-recurrence, to which each frame adds its
 operands' values at that frame; such a rule's trace holds every slot, so that the running
-values keep their vehicles. Other unbounded windows inside a body (`F`, `G`, `U` without bound,
+values keep their vehicles (a vehicle unseen for longer than the window comes back as a new
+one, with fresh running values). Other unbounded windows inside a body (`F`, `G`, `U` without bound,
 and `O`, `H` or `S` of an operand that looks into the future) would need the whole future and
 are refused.
 """
