@@ -36,7 +36,7 @@ class Running:
     def __init__(self, window: int) -> None:
         self.window = int(window)  # K: frames of the node's values kept for the operators above it
         self.frame, self.slots, self.fresh = -1, 0, np.zeros(0, dtype=np.int64)
-        self._nodes: dict[object, _Node] = {}
+        self._nodes: dict[object, _State] = {}
 
     def begin(self, frame: int, slots: int, fresh: np.ndarray) -> None:
         self.frame, self.slots, self.fresh = int(frame), int(slots), np.asarray(fresh, dtype=np.int64)
@@ -47,7 +47,7 @@ class Running:
         newest = now[..., -1]  # (...) the operand at this frame
         node = self._nodes.get(key)
         if node is None:
-            node = self._nodes[key] = _Node(newest.shape, lo, self.window, is_min)
+            node = self._nodes[key] = _Window(newest.shape, lo, self.window, is_min)
         node.fit(newest.shape, self.slots, self.fresh)
         return node.step(newest, self.frame, now.shape[-1])
 
@@ -61,32 +61,37 @@ class Running:
         return node.step(phi[..., -1], psi[..., -1], self.frame, phi.shape[-1])
 
 
-class _Node:
-    """One unbounded past window: the operand's last lo + 1 values, the running max or min of
-    those that left the lag, and the node's values at the last K frames."""
+class _State:
+    """What every unbounded past operator keeps: its state arrays (`STATE`: name -> the value of a
+    slot with no samples yet, and whether a ring of the last lo + 1 frames comes first) and its own
+    values at the last K frames, for the operators above it."""
 
-    def __init__(self, shape: tuple[int, ...], lo: int, K: int, is_min: bool) -> None:
-        self.lo, self.K, self.is_min = lo, K, is_min
-        self.identity = np.inf if is_min else -np.inf
-        self.acc = np.full(shape, np.nan)  # running value; NaN: no observed sample yet
-        self.lag = np.full((lo + 1,) + shape, np.nan)  # the operand at frames f - lo .. f
+    STATE: dict[str, tuple[object, bool]] = {}
+
+    def __init__(self, shape: tuple[int, ...], lo: int, K: int, identity: float) -> None:
+        self.lo, self.K, self.identity = lo, K, identity  # identity: the value of an empty window
+        for name, (fill, ring) in self.STATE.items():
+            setattr(self, name, np.full(((lo + 1,) if ring else ()) + shape, fill))
+        self.shape = tuple(shape)
         self.out = np.full((K,) + shape, np.nan)  # the node at frames f - K + 1 .. f
         self.out_frames = np.full(K, -1, dtype=np.int64)
 
     def fit(self, shape: tuple[int, ...], slots: int, fresh: np.ndarray) -> None:
         """Grow the state along the axes that gained slots; start fresh slots afresh."""
-        if shape != self.acc.shape:
-            grown = tuple(max(a, b) for a, b in zip(self.acc.shape, shape))
-            self.acc = _padded(self.acc, grown)
-            self.lag = _padded(self.lag, (self.lag.shape[0],) + grown)
-            self.out = _padded(self.out, (self.out.shape[0],) + grown)
+        if shape != self.shape:
+            grown = tuple(max(a, b) for a, b in zip(self.shape, shape))
+            for name, (fill, ring) in self.STATE.items():
+                a = getattr(self, name)
+                setattr(self, name, _padded(a, a.shape[:ring] + grown, fill))
+            self.out = _padded(self.out, (self.K,) + grown)
+            self.shape = grown
         if not len(fresh):
             return
-        for axis, n in enumerate(self.acc.shape):  # a loop over the node's vehicle axes
+        for axis, n in enumerate(self.shape):  # a loop over the node's vehicle axes
             if n > 1 and n == slots:
                 at = (slice(None),) * axis + (fresh,)
-                self.acc[at] = np.nan
-                self.lag[(slice(None),) + at] = np.nan
+                for name, (fill, ring) in self.STATE.items():
+                    getattr(self, name)[(slice(None),) * ring + at] = fill
                 self.out[(slice(None),) + at] = self._empty_or_unseen(axis, fresh)
 
     def _empty_or_unseen(self, axis: int, fresh: np.ndarray) -> np.ndarray:
@@ -97,18 +102,35 @@ class _Node:
         empty = (self.out_frames < self.lo).reshape((-1,) + (1,) * (len(shape) - 1))
         return np.broadcast_to(np.where(empty, self.identity, np.nan), shape)
 
+    def _remember(self, value: np.ndarray, frame: int, T: int) -> np.ndarray:
+        """Keep this frame's value; the values at the window's T frames (..., T), oldest first."""
+        self.out = np.concatenate([self.out[1:], np.asarray(value)[None]])
+        self.out_frames = np.append(self.out_frames[1:], frame)
+        return np.moveaxis(self.out[self.K - T:], 0, -1)
+
+    def _then(self, ring: np.ndarray, newest: np.ndarray) -> np.ndarray:
+        """The ring of the last lo + 1 frames with this frame's value added, oldest first."""
+        return np.concatenate([ring[1:], np.broadcast_to(newest, self.shape)[None]])
+
+
+class _Window(_State):
+    """One unbounded `O` or `H`: the operand's last lo + 1 values, and the running max or min of
+    those that left the lag (NaN: no observed sample yet)."""
+
+    STATE = {"acc": (np.nan, False), "lag": (np.nan, True)}
+
+    def __init__(self, shape: tuple[int, ...], lo: int, K: int, is_min: bool) -> None:
+        super().__init__(shape, lo, K, np.inf if is_min else -np.inf)
+        self.combine = np.fmin if is_min else np.fmax  # skip NaN (not observed)
+
     def step(self, newest: np.ndarray, frame: int, T: int) -> np.ndarray:
-        newest = np.broadcast_to(newest, self.acc.shape)
-        self.lag = np.concatenate([self.lag[1:], newest[None]])
+        self.lag = self._then(self.lag, newest)
         if frame >= self.lo:  # the operand lo frames ago enters the window
-            combine = np.fmin if self.is_min else np.fmax  # skip NaN (not observed)
-            self.acc = combine(self.acc, self.lag[0])
+            self.acc = np.asarray(self.combine(self.acc, self.lag[0]))
             value = self.acc
         else:
-            value = np.full(self.acc.shape, self.identity)  # the window [.., f - lo] is empty
-        self.out = np.concatenate([self.out[1:], value[None]])
-        self.out_frames = np.append(self.out_frames[1:], frame)
-        return np.moveaxis(self.out[self.K - T:], 0, -1)  # (..., T), oldest first
+            value = np.full(self.shape, self.identity)  # the window [.., f - lo] is empty
+        return self._remember(value, frame, T)
 
 
 def _padded(a: np.ndarray, shape: tuple[int, ...], fill=np.nan) -> np.ndarray:
@@ -118,42 +140,22 @@ def _padded(a: np.ndarray, shape: tuple[int, ...], fill=np.nan) -> np.ndarray:
     return out
 
 
-class _Since(_Node):
+class _Since(_State):
     """One unbounded since, `phi S[lo, inf] psi`: at frame t the best over t' <= t - lo of
     min(psi[t'], phi over (t', t]), by the recurrence u[s] = max(psi[s], min(phi[s], u[s - 1]))
     run lo frames late, then min'ed with phi over the last lo frames. An unobserved phi counts
     as met and an unobserved psi as not, and the value is NaN while psi has never been observed
     in the window, as offline (`stlkit.lang.compile._until`)."""
 
-    def __init__(self, shape: tuple[int, ...], lo: int, K: int) -> None:
-        super().__init__(shape, lo, K, is_min=False)
-        self.identity = -np.inf  # an empty window: no psi to have held
-        self.acc = np.full(shape, -np.inf)  # u at frame f - lo
-        self.seen = np.zeros(shape, dtype=bool)  # psi observed at some frame <= f - lo
-        self.lag_phi = np.full((lo + 1,) + shape, np.inf)  # phi at frames f - lo .. f (NaN as met)
+    #: u at frame f - lo; psi observed at some frame <= f - lo; psi and phi (NaN as met) at f - lo .. f
+    STATE = {"acc": (-np.inf, False), "seen": (False, False), "lag": (np.nan, True), "lag_phi": (np.inf, True)}
 
-    def fit(self, shape: tuple[int, ...], slots: int, fresh: np.ndarray) -> None:
-        if shape != self.acc.shape:
-            grown = tuple(max(a, b) for a, b in zip(self.acc.shape, shape))
-            self.acc = _padded(self.acc, grown, -np.inf)
-            self.seen = _padded(self.seen, grown, False)
-            self.lag = _padded(self.lag, (self.lag.shape[0],) + grown)
-            self.lag_phi = _padded(self.lag_phi, (self.lag_phi.shape[0],) + grown, np.inf)
-            self.out = _padded(self.out, (self.out.shape[0],) + grown)
-        if not len(fresh):
-            return
-        for axis, n in enumerate(self.acc.shape):  # a loop over the node's vehicle axes
-            if n > 1 and n == slots:
-                at = (slice(None),) * axis + (fresh,)
-                self.acc[at], self.seen[at] = -np.inf, False
-                self.lag[(slice(None),) + at] = np.nan
-                self.lag_phi[(slice(None),) + at] = np.inf
-                self.out[(slice(None),) + at] = self._empty_or_unseen(axis, fresh)
+    def __init__(self, shape: tuple[int, ...], lo: int, K: int) -> None:
+        super().__init__(shape, lo, K, -np.inf)  # an empty window: no psi to have held
 
     def step(self, phi: np.ndarray, psi: np.ndarray, frame: int, T: int) -> np.ndarray:
-        phi = np.where(np.isnan(phi), np.inf, np.broadcast_to(phi, self.acc.shape))
-        self.lag = np.concatenate([self.lag[1:], np.broadcast_to(psi, self.acc.shape)[None]])
-        self.lag_phi = np.concatenate([self.lag_phi[1:], phi[None]])
+        self.lag = self._then(self.lag, psi)
+        self.lag_phi = self._then(self.lag_phi, np.where(np.isnan(phi), np.inf, phi))
         if frame >= self.lo:  # psi and phi lo frames ago take their part in the recurrence
             psi_then = self.lag[0]
             self.seen = self.seen | ~np.isnan(psi_then)
@@ -162,7 +164,5 @@ class _Since(_Node):
             value = np.minimum(u, self.lag_phi[1:].min(axis=0)) if self.lo else u
             value = np.where(self.seen, value, np.nan)
         else:
-            value = np.full(self.acc.shape, self.identity)
-        self.out = np.concatenate([self.out[1:], value[None]])
-        self.out_frames = np.append(self.out_frames[1:], frame)
-        return np.moveaxis(self.out[self.K - T:], 0, -1)
+            value = np.full(self.shape, self.identity)
+        return self._remember(value, frame, T)
