@@ -457,6 +457,8 @@ def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None, cut_off: float |
     # The unobserved rest of a cut-off window, when it is not judged on what was observed.
     pad = None if past or cut_off is None or cut_off == identity else cut_off
 
+    combine = np.minimum if is_min else np.maximum  # two parts of one window
+
     def run(x: np.ndarray) -> np.ndarray:
         return w.past(reduce, x, lo, hi) if past else reduce(x, lo, hi)
 
@@ -491,8 +493,6 @@ def _windowed(f: s.Formula, child: Fn, lo: int, hi: int | None, cut_off: float |
         if lo:  # the trace's part of the window is empty at its first lo samples
             np.copyto(out[..., :lo], np.nan, where=blind[..., :lo])
         return out
-
-    combine = np.minimum if is_min else np.maximum
 
     key = object()  # this node, for the running values of an online monitor
 

@@ -17,6 +17,7 @@ and the atom that decided the robustness.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Mapping, Sequence
@@ -259,11 +260,11 @@ def check(scenario: Scenario, rules: RuleSet | None = None, ego: Iterable[int] |
             n, t0 = int(eb.length[i]), int(eb.t0[i])
             frames = first_frame + t0 + np.arange(n)
             mine = by_ego[int(k)] = []
+            alone = functools.cache(lambda k=int(k): ego_trace(scenario, k, shared))  # for explanations only
             for rule in compiled:
                 v = _judge(rule, values[rule.name][i, :n], None, int(tr.ids[k]), t0, frames, tr.dt)
-                if explain and v.worst_frame is not None and v.verdict != SATISFIED_:
-                    at = int(np.nanargmin(v.trace))
-                    v.culprit = _explain(rule, ego_trace(scenario, int(k), shared), at, frames[at])
+                if explain:
+                    _explain_broken(v, rule, alone)
                 mine.append(v)
             if progress:
                 progress(1)
@@ -280,10 +281,17 @@ def _verdict(rule: CompiledRule, et: EgoTrace, frames: np.ndarray, dt: float, ex
     trace = _judged(rule, rule.evaluate(et.trace))
     hopeful = None if rule.hopeful is None else (lambda: _judged(rule, rule.hopeful(et.trace)))
     v = _judge(rule, trace, hopeful, et.ego_id, et.t0, frames, dt)
-    if explain and v.worst_frame is not None and v.verdict != SATISFIED_:
-        worst = int(np.nanargmin(trace))
-        v.culprit = _explain(rule, et, worst, frames[worst])
+    if explain:
+        _explain_broken(v, rule, lambda: et)
     return v
+
+
+def _explain_broken(v: Verdict, rule: CompiledRule, ego: Callable[[], EgoTrace]) -> None:
+    """A verdict that is not satisfied gets the explanation of its worst frame; `ego()` gives the
+    ego's own trace."""
+    if v.worst_frame is not None and v.verdict != SATISFIED_:
+        at = v.worst_frame - int(v.frames[0])  # the ego's frames are consecutive
+        v.culprit = _explain(rule, ego(), at, v.worst_frame)
 
 
 def _judge(rule: CompiledRule, trace: np.ndarray, hopeful: Callable[[], np.ndarray] | None, ego_id: int, t0: int,
