@@ -147,14 +147,9 @@ def _cut(tr: Traffic, egos: np.ndarray, vehicles: np.ndarray, T: int) -> BatchCu
     real = vehicles >= 0
     lo = np.where(real, np.clip(tr.start[ks], t0, t1), 0)  # (E, N) first sample inside the ego's span
     hi = np.where(real, np.clip(tr.end[ks], t0, t1), 0)
-    n = np.maximum(hi - lo, 0).ravel()  # (E N,)
-    pair = np.repeat(np.arange(E * N), n)  # (r,) flat (ego, slot) of each row taken
-    within = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-    first = lo.ravel()[pair]
+    pair, sample, rows = tr.rows_between(ks.ravel(), lo.ravel(), hi.ravel())  # pair: flat (ego, slot)
     ego, slot = np.divmod(pair, N)
-    col = first + within - t0[ego, 0]
-    k = ks.ravel()[pair]
-    rows = tr.offsets[k] + (first - tr.start[k]) + within
+    col = sample - t0[ego, 0]
     flat = (ego * N + slot) * T + col
     present = np.zeros(E * N * T, dtype=bool)
     present[flat] = True

@@ -257,15 +257,20 @@ class Traffic:
         T = max(int(t1) - int(t0), 0)
         lo = np.clip(self.start[ks], t0, t1)  # (N,) first sample inside the window
         hi = np.clip(self.end[ks], t0, t1)
-        n = np.maximum(hi - lo, 0)
-        slot = np.repeat(np.arange(len(ks)), n)  # (r,) row of the dense array
-        first = np.repeat(lo, n)
-        within = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-        col = first + within - t0  # (r,) column of the dense array
-        rows = self.offsets[ks][slot] + (first - self.start[ks][slot]) + within
+        slot, sample, rows = self.rows_between(ks, lo, hi)  # slot: (r,) row of the dense array
+        col = sample - t0  # (r,) column of the dense array
         present = np.zeros((len(ks), T), dtype=bool)
         present[slot, col] = True
         return Cut(ks, int(t0), slot, col, rows, present)
+
+    def rows_between(self, ks: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The rows of vehicles ks (n,) at samples lo .. hi - 1 (n,) each, which lie within their
+        tracks: (entry, sample, row) of every row taken, (r,) each, entry by entry."""
+        n = np.maximum(hi - lo, 0)
+        entry = np.repeat(np.arange(len(ks)), n)
+        sample = np.repeat(lo, n) + np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        k = ks[entry]
+        return entry, sample, self.offsets[k] + sample - self.start[k]
 
     def window(self, t0: int, t1: int, vehicles: np.ndarray | None = None) -> Dense:
         """Dense (N, T) arrays of samples t0 .. t1-1 for the given vehicle indices (all by default)."""
