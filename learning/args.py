@@ -12,6 +12,9 @@ from pathlib import Path
 from stlkit.errors import UsageError
 from stlkit.learning.rewards import TARGETS
 
+#: What a state's value backs up (see `backup`).
+BACKUPS = ("policy", "best")
+
 
 def opt(default, help: str):
     """A field with its help text for the command line."""
@@ -24,6 +27,9 @@ class Args:
     target: str = opt("robustness", "what the critic learns: 'robustness' (the rule's robustness and the progression), "
                                     "'violation' (the rule's violation alone, max(0, -rho)) or 'boolean' (-1 per "
                                     "step the rule is broken)")
+    backup: str = opt("policy", "what a state's value backs up: 'policy' (the returns of the planner that drives, by "
+                                "TD(lambda)) or 'best' (the best of the planner's candidates at each planning instant, "
+                                "for the violation and boolean targets)")
     steps: int = opt(20000, 'environment steps of 0.1 s to train for, rounded up to whole rollouts')
     out: Path = opt(Path("runs/critic"), 'the run folder')
     seed: int = opt(0, "seed of the critic's initial weights, the generated traffic, the episodes and the minibatches")
@@ -80,10 +86,16 @@ class Args:
                       and abs(self.teacher_horizon * 10 - round(self.teacher_horizon * 10)) < 1e-6),
                    "0 or a multiple of 0.1 in [2, 10]"),
                   ("roll_in", self.roll_in >= 0, "non-negative"),
-                  ("target", self.target in TARGETS, " or ".join(map(repr, TARGETS)))]
+                  ("target", self.target in TARGETS, " or ".join(map(repr, TARGETS))),
+                  ("backup", self.backup in BACKUPS, " or ".join(map(repr, BACKUPS)))]
         for name, ok, what in checks:
             if not ok:
                 raise UsageError(f"--{name.replace('_', '-')} must be {what}, got {getattr(self, name)!r}")
+        if self.backup == "best" and self.target == "robustness":
+            raise UsageError("--backup best needs a target that pays only violations (--target boolean or violation): "
+                             "the best continuation of a reward that pays progress is the fastest candidate")
+        if self.backup == "best" and self.teacher_horizon:
+            raise UsageError("--backup best learns the best of the candidates; it takes no --teacher-horizon")
         if self.value_scale is None:
             self.value_scale = TARGETS[self.target]
         if self.scenarios is not None and not self.scenarios.is_dir():

@@ -36,6 +36,7 @@ import torch
 from stlkit.errors import DataError, UsageError
 from stlkit.learning.agent import POINTS, CriticCost
 from stlkit.learning.args import Args
+from stlkit.learning.backup import best_continuation, bootstrap_cost
 from stlkit.learning.checkpoint import load_checkpoint, restore, rng_state, save_checkpoint, set_rng_state
 from stlkit.learning.critic import Critic
 from stlkit.learning.graph import Graph, StateBatch, build_graph
@@ -43,7 +44,7 @@ from stlkit.learning.rewards import step_rewards
 from stlkit.learning.td import explained_variance, fit_value, gae, make_optimizer
 from stlkit.planner.lattice import PlannerConfig
 from stlkit.planner.plan import baseline
-from stlkit.planner.rules_cost import take
+from stlkit.planner.rules_cost import RuleCost, take
 from stlkit.planner.sim import EnvConfig, ReplayEnv
 from stlkit.traffic.files import replacing, write_text
 from stlkit.traffic.rulefiles import load_rules
@@ -269,13 +270,19 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
         s = env.situation()
         return replace(s, others=take(s.others, slice(None), 0, s.now + actor.config.steps + 1))
 
-    def explored():
-        """None (the planner chooses), or in a share `explore` of the cycles a random valid candidate."""
+    def explored(plan=None):
+        """None (the planner chooses), or in a share `explore` of the cycles a random valid candidate
+        (of `plan`, the planner's plan of this cycle when it is known)."""
         if not args.explore or rng.random() >= args.explore:
-            return None
-        plan = env.plan()
+            return None if plan is None else plan.trajectory
+        plan = plan or env.plan()
         valid = np.flatnonzero(plan.selection.valid)
         return plan.candidates.take([int(rng.choice(valid))]) if len(valid) else plan.trajectory
+
+    def last_state(info) -> Graph:
+        """The graph of the state a step ended in."""
+        g = build_graph(executed_states(env, info), hops=len(critic.convs))
+        return g if g.num_graphs == 1 else g.subset([g.num_graphs - 1])
 
     def macro_step() -> list[tuple[Graph, float, bool, bool]]:
         """One planning cycle: (next state, reward, terminated, truncated) of each step it executed."""
@@ -284,6 +291,46 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
         r = reward(info, env.setup.goal_x)  # (n,)
         n = len(r)
         return [(g.subset([k]), float(r[k]), terminated and k == n - 1, truncated and k == n - 1) for k in range(n)]
+
+    # With the best-continuation backup, the targets are those of the planning instants, backed up
+    # over the candidates by the critic as it is during the rollout (`stlkit.learning.backup`).
+    judge = RuleCost.compile(actor.config.dt, load_rules(args.rules), names=(args.rule,), length=actor.config.length,
+                             width=actor.config.width) if args.backup == "best" else None
+    bootstrap = bootstrap_cost(critic)
+
+    def best_rollout(state: Graph | None, episode_return: float):
+        """Planning cycles until T steps have been executed: the graphs (B,) of their planning instants,
+        the targets (B,), the returns of the episodes that ended, and the state and return carried on."""
+        states, targets, finished, t = [], [], [], 0
+        while t < T:
+            if state is None:
+                state, episode_return = reset(), 0.0
+            situation = env.situation()
+            plan = env.planner.plan(situation)
+            states.append(state)
+            targets.append(best_continuation(plan, situation, judge, args.rule, bootstrap, args.target, args.gamma))
+            _, _, terminated, truncated, info = env.step(explored(plan))
+            r = reward(info, env.setup.goal_x)  # (n,) for the record
+            episode_return += float(r.sum())
+            t += len(r)
+            if bar is not None:
+                bar.update(len(r))
+            state = last_state(info)
+            if terminated or truncated:
+                finished.append(episode_return)
+                state = None
+        return Graph.cat(states), np.asarray(targets), finished, state, episode_return, t
+
+    def log(step: int, ev: float, finished: list, stats: dict, steps: int, checkpoint: bool, started: float) -> None:
+        """The update's row of metrics.csv, the checkpoint when one is due, and the progress bar."""
+        row = {"step": step, "explained_variance": ev,
+               "episode_reward_mean": float(np.mean(finished)) if finished else math.nan,
+               "value_loss": stats["value_loss"], "steps_per_second": steps / (time.perf_counter() - started)}
+        append_metrics(run / "metrics.csv", row)
+        if checkpoint:
+            save_checkpoint(run / "checkpoint.pt", critic, optimizer, step=step, config=config, rng=rng_state(rng))
+        if bar is not None:
+            bar.set_postfix(ev=f"{ev:.3f}", reward=f"{row['episode_reward_mean']:.1f}", refresh=False)
 
     bar = None
     if progress:
@@ -296,8 +343,22 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     episode_return = 0.0
     T = args.rollout
     while step < args.steps:
-        # ALGO LOGIC: a rollout of T environment steps, greedily driven by the planner
         started = time.perf_counter()
+        if args.backup == "best":
+            # ALGO LOGIC: planning cycles of T steps, each planning instant backed up over its candidates
+            rollout, returns, finished, state, episode_return, executed = best_rollout(state, episode_return)
+            step += executed
+            update = step // T
+            checkpoint = update % args.checkpoint_every == 0 or step >= args.steps
+            if checkpoint:
+                state = None  # the checkpoint cuts the episode in progress off
+            v = values(critic, rollout)  # (B,)
+            ev = explained_variance(v, returns)
+            stats = fit_value(critic, rollout, returns, optimizer, args.max_grad_norm, epochs=args.epochs,
+                              batch_size=args.batch_size, rng=rng)
+            log(step, ev, finished, stats, executed, checkpoint, started)
+            continue
+        # ALGO LOGIC: a rollout of T environment steps, greedily driven by the planner
         states, nexts = [], []  # (T,) graphs of s_t and s_{t+1}
         rewards, terminated, truncated = np.zeros(T), np.zeros(T, dtype=bool), np.zeros(T, dtype=bool)
         finished = []  # returns of the episodes that ended in this rollout
@@ -331,15 +392,7 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
         stats = fit_value(critic, rollout, returns, optimizer, args.max_grad_norm, epochs=args.epochs,
                           batch_size=args.batch_size, rng=rng)
 
-        # Logging and checkpoints
-        row = {"step": step, "explained_variance": ev,
-               "episode_reward_mean": float(np.mean(finished)) if finished else math.nan,
-               "value_loss": stats["value_loss"], "steps_per_second": T / (time.perf_counter() - started)}
-        append_metrics(run / "metrics.csv", row)
-        if checkpoint:
-            save_checkpoint(run / "checkpoint.pt", critic, optimizer, step=step, config=config, rng=rng_state(rng))
-        if bar is not None:
-            bar.set_postfix(ev=f"{ev:.3f}", reward=f"{row['episode_reward_mean']:.1f}", refresh=False)
+        log(step, ev, finished, stats, T, checkpoint, started)
     if bar is not None:
         bar.close()
 

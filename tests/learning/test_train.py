@@ -166,6 +166,32 @@ def test_exploration_follows_valid_candidates_and_the_seed(traffic, tmp_path):
     assert metrics(a) == metrics(b) and metrics(a) != metrics(c)
 
 
+def test_the_best_continuation_learns_each_planning_instant_from_its_candidates(traffic, tmp_path, monkeypatch):
+    """With --backup best, each update fits the states of its rollout's planning instants to their backed-up
+    targets, computed before the critic moves; an episode's steps are executed as the planner chose."""
+    targets, fitted = [], []
+    backup, fit = trainer.best_continuation, trainer.fit_value
+
+    def spy_backup(*a, **k):
+        targets.append(backup(*a, **k))
+        return targets[-1]
+
+    def spy_fit(critic, graph, returns, *a, **k):
+        fitted.append((graph.num_graphs, np.asarray(returns).copy()))
+        return fit(critic, graph, returns, *a, **k)
+
+    monkeypatch.setattr(trainer, "best_continuation", spy_backup)
+    monkeypatch.setattr(trainer, "fit_value", spy_fit)
+    run = train(Args(steps=64, out=tmp_path / "b", backup="best", target="boolean", rulebook=True, horizon=3.0,
+                     **SMALL), traffic, progress=False)
+    assert json.loads((run / "config.json").read_text())["backup"] == "best"
+    rows = read_metrics(run / "metrics.csv")
+    assert len(rows) == len(fitted) == 2 and int(rows[-1]["step"]) >= 64
+    assert sum(n for n, _ in fitted) == len(targets)  # one state per planning cycle: 5 steps each
+    assert all(n == len(r) for n, r in fitted) and np.concatenate([r for _, r in fitted]).tolist() == targets
+    assert all(-1 / (1 - 0.99) <= t <= 0 for t in targets)  # minus a discounted time broken, whatever V
+
+
 def test_bad_options_are_usage_errors(tmp_path):
     with pytest.raises(UsageError, match="--steps must be a positive integer"):
         Args(steps=0)
@@ -183,6 +209,12 @@ def test_bad_options_are_usage_errors(tmp_path):
         Args(teacher_horizon=12.0)
     with pytest.raises(UsageError, match="--explore must be in \\[0, 1\\]"):
         Args(explore=1.5)
+    with pytest.raises(UsageError, match="--backup must be 'policy' or 'best'"):
+        Args(backup="greedy")
+    with pytest.raises(UsageError, match="--backup best needs a target that pays only violations"):
+        Args(backup="best", target="robustness")
+    with pytest.raises(UsageError, match="takes no --teacher-horizon"):
+        Args(backup="best", target="boolean", teacher_horizon=8.0)
     assert Args(target="robustness").value_scale == 100.0 and Args(target="boolean", value_scale=3.0).value_scale == 3.0
 
 
