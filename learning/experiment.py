@@ -43,7 +43,7 @@ R_I6_SIGN = 400.0  # [m] where the R_I6 heatmap puts its sign: beyond the critic
 DETECTION_RANGE = builtin_params()["detection_range"]  # [m] the zone begins this far before the sign
 HEATMAP_SPEED = 25.0  # [m/s] the ego's speed on the heatmaps
 #: The critics' weights the experiment chooses from on the training cases; 0: the rule-book baseline.
-WEIGHTS = (0.0, 10.0, 30.0, 100.0)
+WEIGHTS = (0.0, 30.0, 100.0, 300.0, 1000.0)
 #: The planners driven on every held-out case besides the learned one, by name.
 BASELINES = ("baseline", "rulebook", "keep_right", "oracle")
 REFERENCE = "rulebook"  # the baseline the learned planner is compared with, and built on
@@ -71,6 +71,7 @@ class ExperimentConfig:
     phases: tuple[str, ...] = PHASES
     weights: tuple[float, ...] = WEIGHTS
     target: str = "boolean"  # the critics' reward (stlkit.learning.rewards.TARGETS)
+    backup: str = "best"  # what a state's value backs up (stlkit.learning.args.BACKUPS)
     train_weight: float = 10.0  # the critic's weight in the planner that drives while it trains
     explore: float = 0.15  # share of training cycles that follow a random valid candidate
     selection: int = 100  # training cases the weight is chosen on
@@ -122,13 +123,18 @@ def cases(config: ExperimentConfig, log: Callable[[str], None] = print) -> list[
     return out
 
 
-def training_traffic(train: list[Case]) -> list:
-    """What the critics train in: the training windows' recordings, their signs taken away (the trainer
-    draws a start, a goal and a sign anew at every episode), and the training family members as they are."""
+def training_traffic(train: list[Case], rule: str | None = None) -> list:
+    """What a rule's critic trains in: the training windows' recordings, their signs taken away (the trainer
+    draws a start, a goal and a sign anew at every episode), and the training members of the families made
+    for that rule (of every family when `rule` is None) as they are. The other rules' families would only
+    dilute the few situations in which this rule is at stake: a truck-and-sign critic trained beside the
+    cut-ins learnt a flat value in a pilot (docs/learning.md)."""
     from dataclasses import replace
 
+    from stlkit.learning.families import FAMILIES
+
     windows = [replace(c.scenario.scenario, road=c.scenario.scenario.road.with_signs(())) for c in train if not c.family]
-    return windows + [c.scenario for c in train if c.family]
+    return windows + [c.scenario for c in train if c.family and rule in (None, FAMILIES[c.kind])]
 
 
 def selection_cases(train: list[Case], count: int) -> list[Case]:
@@ -236,13 +242,13 @@ def train_phases(config: ExperimentConfig, seed: int, train: list[Case], folder:
     from stlkit.learning.train import train as run_phase
     from stlkit.planner.plan import RULEBOOK_HORIZON
 
-    traffic = training_traffic(train)
     out = {}
     for k, rule in enumerate(config.phases):  # a loop over the three phases
         run = folder / "critics" / rule
         if not _finished(run, config.steps):
+            traffic = training_traffic(train, rule)
             args = Args(rule=rule, steps=config.steps, out=run, seed=seed * 1000 + k, threads=config.threads,
-                        resume=(run / "checkpoint.pt").exists(), target=config.target, rulebook=True,
+                        resume=(run / "checkpoint.pt").exists(), target=config.target, backup=config.backup, rulebook=True,
                         horizon=RULEBOOK_HORIZON, value_weight=config.train_weight, explore=config.explore)
             start = time.perf_counter()
             run_phase(args, scenarios=traffic, progress=False)

@@ -342,20 +342,27 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     pending: deque = deque()  # steps of the last planning cycle not yet taken into a rollout
     episode_return = 0.0
     T = args.rollout
+    kept: list[tuple[Graph, np.ndarray]] = []  # with --backup best: the planning instants since the last checkpoint
     while step < args.steps:
         started = time.perf_counter()
         if args.backup == "best":
             # ALGO LOGIC: planning cycles of T steps, each planning instant backed up over its candidates
+            # Each update fits every planning instant since the last checkpoint, at the target it was
+            # given when it was driven: a planning cycle gives one state where a policy rollout gives
+            # five, and the few states where a violation can still be avoided are worth more than one fit.
             rollout, returns, finished, state, episode_return, executed = best_rollout(state, episode_return)
-            step += executed
-            update = step // T
-            checkpoint = update % args.checkpoint_every == 0 or step >= args.steps
+            step += executed  # T or a few steps more: the last planning cycle is executed whole
+            every = T * args.checkpoint_every
+            checkpoint = step // every > (step - executed) // every or step >= args.steps
             if checkpoint:
                 state = None  # the checkpoint cuts the episode in progress off
             v = values(critic, rollout)  # (B,)
             ev = explained_variance(v, returns)
-            stats = fit_value(critic, rollout, returns, optimizer, args.max_grad_norm, epochs=args.epochs,
-                              batch_size=args.batch_size, rng=rng)
+            kept.append((rollout, returns))
+            stats = fit_value(critic, Graph.cat([g for g, _ in kept]), np.concatenate([r for _, r in kept]), optimizer,
+                              args.max_grad_norm, epochs=args.epochs, batch_size=args.batch_size, rng=rng)
+            if checkpoint:  # a resumed run starts from a checkpoint with nothing kept: so does this one
+                kept.clear()
             log(step, ev, finished, stats, executed, checkpoint, started)
             continue
         # ALGO LOGIC: a rollout of T environment steps, greedily driven by the planner

@@ -291,3 +291,33 @@ def test_trajectories_draw_both_planners_and_the_zone(tmp_path):
 
     zone = 0.85 * np.ones(3) + 0.15 * np.array(to_rgb("orange"))
     assert near(img, tuple(zone), 0.03).sum() > 1000
+
+
+def test_a_rules_critic_trains_in_the_windows_and_its_own_families():
+    from dataclasses import dataclass
+
+    from stlkit.learning.experiment import Case, training_traffic
+
+    @dataclass
+    class Road:
+        signs: tuple = ("a sign",)
+
+        def with_signs(self, signs):
+            return Road(signs)
+
+    @dataclass
+    class Recording:
+        road: Road
+
+    @dataclass
+    class Window:  # the part of a TrainingScenario that training_traffic reads
+        scenario: Recording
+
+    window = Case("window 0", "dense", False, Window(Recording(Road())))
+    truck = Case("truck_and_sign 0", "truck_and_sign", False, "truck", True)
+    cut = Case("cut_in 0", "cut_in", False, "cut", True)
+    slow = Case("slow_left_queue 0", "slow_left_queue", False, "slow", True)
+    traffic = {rule: training_traffic([window, truck, cut, slow], rule) for rule in ("R_I6", "R_G1", "R_I2", None)}
+    assert all(t[0] == Recording(Road(())) for t in traffic.values())  # the window, its sign taken away
+    assert traffic["R_I6"][1:] == ["truck"] and traffic["R_G1"][1:] == ["cut"] and traffic["R_I2"][1:] == ["slow"]
+    assert traffic[None][1:] == ["truck", "cut", "slow"]

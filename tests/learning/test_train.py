@@ -167,8 +167,8 @@ def test_exploration_follows_valid_candidates_and_the_seed(traffic, tmp_path):
 
 
 def test_the_best_continuation_learns_each_planning_instant_from_its_candidates(traffic, tmp_path, monkeypatch):
-    """With --backup best, each update fits the states of its rollout's planning instants to their backed-up
-    targets, computed before the critic moves; an episode's steps are executed as the planner chose."""
+    """With --backup best, each update fits the planning instants since the last checkpoint to the backed-up
+    targets they were given when they were driven."""
     targets, fitted = [], []
     backup, fit = trainer.best_continuation, trainer.fit_value
 
@@ -187,8 +187,10 @@ def test_the_best_continuation_learns_each_planning_instant_from_its_candidates(
     assert json.loads((run / "config.json").read_text())["backup"] == "best"
     rows = read_metrics(run / "metrics.csv")
     assert len(rows) == len(fitted) == 2 and int(rows[-1]["step"]) >= 64
-    assert sum(n for n, _ in fitted) == len(targets)  # one state per planning cycle: 5 steps each
-    assert all(n == len(r) for n, r in fitted) and np.concatenate([r for _, r in fitted]).tolist() == targets
+    # One state per planning cycle (5 steps each); the second update, the checkpoint's, fits both rollouts.
+    first, second = fitted
+    assert 32 / 5 <= first[0] <= 32 / 5 + 1 and second[0] == len(targets) == len(second[1])
+    assert first[1].tolist() == targets[:first[0]] and second[1].tolist() == targets
     assert all(-1 / (1 - 0.99) <= t <= 0 for t in targets)  # minus a discounted time broken, whatever V
 
 
