@@ -26,7 +26,7 @@ import math
 import random
 import time
 from collections import deque
-from dataclasses import asdict, replace
+from dataclasses import asdict, fields, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -52,6 +52,8 @@ from stlkit.traffic.rulefiles import load_rules
 METRICS = ("step", "explained_variance", "episode_reward_mean", "value_loss", "steps_per_second")
 #: Options that may differ when a run is resumed: they do not change what it computes.
 RESUMABLE = ("steps", "resume", "threads", "out")
+#: Each option's default, as run_config writes it.
+DEFAULTS = {f.name: f.default for f in fields(Args)}
 
 #: A reward: the reward of each executed step of a step's info, (n,), given the episode's goal x [m].
 Reward = Callable[[dict, float], np.ndarray]
@@ -116,8 +118,9 @@ def resume_from(run: Path, config: dict, critic: Critic, optimizer: torch.optim.
     """
     path = run / "checkpoint.pt"
     ck = load_checkpoint(path)
-    differ = {k: (ck["config"].get(k), v) for k, v in config.items()
-              if k not in RESUMABLE and ck["config"].get(k) != v}
+    # An option the checkpoint does not name did not exist when it was written: the run had its default.
+    written = {**DEFAULTS, **ck["config"]}
+    differ = {k: (written.get(k), v) for k, v in config.items() if k not in RESUMABLE and written.get(k) != v}
     if differ:
         shown = ", ".join(f"{k}: {a!r} there, {b!r} here" for k, (a, b) in sorted(differ.items()))
         raise DataError(f"the checkpoint belongs to another run ({shown})", file=str(path))

@@ -46,8 +46,10 @@ def test_a_tiny_run_writes_the_run_folder(traffic, tmp_path):
 
 
 @pytest.mark.slow  # end to end
-def test_resuming_an_interrupted_run_gives_the_metrics_of_an_uninterrupted_one(traffic, tmp_path, monkeypatch):
-    whole = train(Args(steps=128, out=tmp_path / "whole", **SMALL), traffic, progress=False)
+@pytest.mark.parametrize("backup", [{}, dict(backup="best", target="boolean")], ids=["policy", "best"])
+def test_resuming_an_interrupted_run_gives_the_metrics_of_an_uninterrupted_one(traffic, tmp_path, monkeypatch, backup):
+    options = {**SMALL, **backup}
+    whole = train(Args(steps=128, out=tmp_path / "whole", **options), traffic, progress=False)
 
     fit, calls = trainer.fit_value, []
 
@@ -59,14 +61,32 @@ def test_resuming_an_interrupted_run_gives_the_metrics_of_an_uninterrupted_one(t
 
     monkeypatch.setattr(trainer, "fit_value", killed_at_the_fourth_update)
     with pytest.raises(KeyboardInterrupt):
-        train(Args(steps=128, out=tmp_path / "killed", **SMALL), traffic, progress=False)
+        train(Args(steps=128, out=tmp_path / "killed", **options), traffic, progress=False)
     monkeypatch.setattr(trainer, "fit_value", fit)
-    # Three updates logged, the checkpoint of the second one on disk: the third is done again.
-    assert len(metrics(tmp_path / "killed")) == 3 and torch.load(tmp_path / "killed" / "checkpoint.pt")["step"] == 64
-    resumed = train(Args(steps=128, out=tmp_path / "killed", resume=True, **SMALL), traffic, progress=False)
+    # Three updates logged, the checkpoint of the second one on disk (at 64 steps, or the planning cycle
+    # that passes them with --backup best): the third is done again.
+    logged = metrics(tmp_path / "killed")
+    assert len(logged) == 3 and torch.load(tmp_path / "killed" / "checkpoint.pt")["step"] == int(logged[1]["step"]) >= 64
+    resumed = train(Args(steps=128, out=tmp_path / "killed", resume=True, **options), traffic, progress=False)
     assert metrics(resumed) == metrics(whole) and len(metrics(whole)) == 4
     a, b = torch.load(whole / "critic.pt"), torch.load(resumed / "critic.pt")
     assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
+
+
+def test_a_checkpoint_from_before_an_option_existed_resumes_at_its_default(traffic, tmp_path):
+    run = train(Args(steps=32, out=tmp_path / "run", **SMALL), traffic, progress=False)
+    from stlkit.learning.checkpoint import _digest
+
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    del ck["config"]["backup"]  # written before --backup existed, with its digest
+    ck["digest"] = _digest({k: v for k, v in ck.items() if k != "digest"})
+    torch.save(ck, run / "checkpoint.pt")
+    with pytest.raises(DataError, match="backup: 'policy' there, 'best' here"):
+        train(Args(steps=64, out=run, resume=True, backup="best", target="boolean", **SMALL), traffic, progress=False)
+    with pytest.raises(DataError, match="target"):
+        train(Args(steps=64, out=run, resume=True, target="boolean", **SMALL), traffic, progress=False)
+    train(Args(steps=64, out=run, resume=True, **SMALL), traffic, progress=False)  # the default: it resumes
+    assert [r["step"] for r in metrics(run)] == ["32", "64"]
 
 
 def test_a_resumed_run_can_be_extended(traffic, tmp_path):
