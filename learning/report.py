@@ -51,7 +51,9 @@ def markdown(r: dict, figures: str = "figures") -> str:
     lines += [f"{s['episodes']} held-out episodes, the same for every planner and seed: {source} windows of 40 s "
               "with a no-overtaking sign, and the scenario families that need foresight. "
               f"{len(seeds)} training seeds ({', '.join(seeds)}), {c['steps']} environment steps per critic, critic "
-              f"target `{c['target']}`. Reproduce with `{command(c)}`.", ""]
+              f"target `{c['target']}`"
+              + (f", backup `{c['backup']}`, each rule's critic trained in the training windows and its own families"
+                 if "backup" in c else "") + f". Reproduce with `{command(c)}`.", ""]
     lines += ["| kind of episode | train | held out |", "|---|---|---|"]
     lines += [f"| {k} | {v['train']} | {v['held_out']} |" for k, v in r["cases"].items()]
     lines += [""]
