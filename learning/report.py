@@ -36,7 +36,8 @@ def command(c: dict) -> str:
     """The command line that reproduces the run."""
     parts = [f"stlkit experiment --out DIR --scenarios {c['scenarios']} --members {c['members']} "
              f"--truck-members {c['truck_members']} "
-             f"--steps {c['steps']} --seed {c['seed']} --seeds {','.join(map(str, c['seeds']))} --jobs {c['jobs']}"]
+             f"--steps {c['steps']} --seed {c['seed']} --seeds {','.join(map(str, c['seeds']))} --jobs {c['jobs']}"
+             + (f" --backup {c['backup']}" if "backup" in c else "")]
     if c.get("highd"):
         parts.append(f"--highd {Path(c['highd']).name}")
     return " ".join(parts)

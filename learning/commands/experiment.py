@@ -23,6 +23,9 @@ def add_arguments(p) -> None:
     p.add_argument("--highd", metavar="PATH", help="a highD recording or a folder of them, instead of generated traffic")
     p.add_argument("--steps", type=int, default=20000, metavar="N", help="environment steps per training phase "
                                                                          "(default 20000)")
+    p.add_argument("--backup", choices=("best", "policy"), default="best",
+                   help="what each critic's value backs up: the best of the planner's candidates (default) or the "
+                        "returns of the planner that drives (TD(lambda))")
     p.add_argument("--seed", type=int, default=0, help="seed of the episodes (default 0)")
     p.add_argument("--seeds", default="0,1,2,3,4", metavar="S,S,...", help="training seeds (default 0,1,2,3,4)")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="processes (default 1)")
@@ -74,7 +77,7 @@ def run(args) -> int:
     if not args.ship_only:
         config = ExperimentConfig(out=Path(args.out), scenarios=args.scenarios, members=args.members,
                                   truck_members=args.truck_members,
-                                  highd=Path(args.highd) if args.highd else None, steps=args.steps, seed=args.seed,
+                                  highd=Path(args.highd) if args.highd else None, steps=args.steps, seed=args.seed, backup=args.backup,
                                   seeds=training_seeds, jobs=args.jobs, threads=args.threads)
         experiment(config, log=lambda line: print(line, flush=True))
     if args.ship or args.ship_only:
