@@ -591,6 +591,9 @@ def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) 
     `dest/<rule>/`, and into `dest/experiment.json` the learned planner (its base, horizon and the
     weight chosen for that seed) and what the demo needs to rebuild held-out windows.
 
+    An experiment that has not finished ships the best of its finished seeds; experiment.json then
+    says so (`complete` false, `finished_seeds`, no `targets`, which need every seed).
+
     The weights are stored in half precision (float16): a third of a megabyte less per critic, and
     V changes by less than a part in a thousand (torch casts them back when they are loaded).
     """
@@ -598,20 +601,30 @@ def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) 
     from stlkit.planner.plan import RULEBOOK_HORIZON
 
     results = Path(run_dir) / "results.json"
-    if not results.exists():
-        raise UsageError(f"{run_dir}: no results.json; run the experiment to its end before shipping its critics")
-    r = json.loads(results.read_text())
-    seed = str(r["shipped_seed"])
+    if results.exists():
+        r = json.loads(results.read_text())
+        c, seed, targets = r["config"], int(r["shipped_seed"]), r["targets"]
+        runs = {int(k): v for k, v in r["seeds"].items()}
+    else:  # an unfinished experiment: the best of the seeds it has finished, chosen as `shipped_seed` chooses
+        try:
+            c = json.loads((Path(run_dir) / "config.json").read_text())
+        except (OSError, ValueError):
+            raise UsageError(f"{run_dir}: holds no experiment (no config.json)") from None
+        runs = {int(k): json.loads(f.read_text()) for k in c["seeds"]
+                if (f := Path(run_dir) / "seeds" / str(k) / "result.json").exists()}
+        if not runs:
+            raise UsageError(f"{run_dir}: no training seed has finished; run the experiment on before shipping")
+        seed, targets = shipped_seed(runs), []
     Path(dest).mkdir(parents=True, exist_ok=True)
-    c = r["config"]
     meta = {"scenarios": c["scenarios"], "held_out": c["held_out"], "seed": c["seed"], "steps": c["steps"],
-            "training_seed": int(seed), "highd": bool(c.get("highd")), "critic_weight": r["seeds"][seed]["weight"],
+            "training_seed": int(seed), "highd": bool(c.get("highd")), "critic_weight": runs[seed]["weight"],
             "planner": {"base": REFERENCE, "rulebook": True, "horizon": RULEBOOK_HORIZON},
-            "target": c["target"], "targets": r["targets"]}
+            "target": c["target"], "backup": c.get("backup", "policy"), "finished_seeds": sorted(runs),
+            "complete": results.exists(), "targets": targets}
     write_text(Path(dest) / "experiment.json", json.dumps(meta, indent=1) + "\n")
     written = [Path(dest) / "experiment.json"]
     for rule in phases:  # a loop over the three critics
-        src, dst = Path(run_dir) / "seeds" / seed / "critics" / rule, Path(dest) / rule
+        src, dst = Path(run_dir) / "seeds" / str(seed) / "critics" / rule, Path(dest) / rule
         missing = [f for f in SHIPPED_FILES if not (src / f).exists()]
         if missing:
             raise UsageError(f"{src}: no finished training phase to ship (missing {', '.join(missing)})")

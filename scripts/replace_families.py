@@ -55,7 +55,15 @@ def main() -> None:
     p.add_argument("--trucks", type=int, default=16)
     p.add_argument("--cut-ins", type=int, default=8)
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--critics", type=Path, help="a folder of critic runs, one per rule (an experiment's "
+                   "seeds/S/critics), driven on the rule-book planner (3 s) instead of the shipped critics")
+    p.add_argument("--weight", type=float, help="their weight, with --critics")
     a = p.parse_args()
+    if a.critics is not None:
+        if a.weight is None:
+            p.error("--critics needs --weight")
+        PLANNERS["learned"] = [*PLANNERS["rulebook 3 s"], *(x for run in sorted(a.critics.iterdir()) if run.is_dir()
+                                                          for x in ("--critic", f"{run}:{a.weight:g}"))]
     a.out.mkdir(parents=True, exist_ok=True)
     members = family("truck_and_sign", a.trucks, a.seed) + family("cut_in", a.cut_ins, a.seed)
     results = []

@@ -82,6 +82,31 @@ def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
     assert (meta["scenarios"], meta["seed"], meta["held_out"]) == (4, 3, 0.5)
     cost = load_critic_cost(tmp_path / "critics" / "R_I6")
     assert cost.name == "value_R_I6"
+    assert (meta["complete"], meta["finished_seeds"], meta["backup"]) == (True, [0, 1], "best")
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("tiny_experiment")
+def test_an_unfinished_experiment_ships_the_best_of_its_finished_seeds(tiny, tmp_path):
+    import shutil
+
+    from stlkit.errors import UsageError
+    from stlkit.learning.experiment import ship
+
+    out, _, results, _ = tiny
+    part = tmp_path / "part"
+    shutil.copytree(out, part)
+    (part / "results.json").unlink()
+    other = 1 - results["shipped_seed"]
+    (part / "seeds" / str(other) / "result.json").unlink()  # the better seed finished, the other did not
+    ship(part, tmp_path / "critics")
+    meta = json.loads((tmp_path / "critics" / "experiment.json").read_text())
+    seed = results["shipped_seed"]
+    assert (meta["complete"], meta["finished_seeds"], meta["training_seed"], meta["targets"]) == (False, [seed], seed, [])
+    assert meta["critic_weight"] == results["seeds"][str(seed)]["weight"]
+    (part / "seeds" / str(seed) / "result.json").unlink()
+    with pytest.raises(UsageError, match="no training seed has finished"):
+        ship(part, tmp_path / "none")
 
 
 # --------------------------------------------------------------------------- statistics by hand
