@@ -45,15 +45,17 @@ def sample_rewards(rho: np.ndarray, target: str) -> np.ndarray:
     raise ValueError(f"the best continuation backs up {' or '.join(TARGETS)}, not {target!r}")
 
 
-def backed_up(rewards: np.ndarray, alive: np.ndarray, values: np.ndarray, gamma: float) -> np.ndarray:
-    """Σ_k γ^(k-1) r(k) alive(k) + γ^K alive(K) V for each candidate, (B,).
+def backed_up(rewards: np.ndarray, alive: np.ndarray, values: np.ndarray, goes_on: np.ndarray,
+              gamma: float) -> np.ndarray:
+    """Σ_k γ^(k-1) r(k) alive(k) + γ^K goes_on V for each candidate, (B,).
 
-    rewards, alive: (B, K) for the samples 1..K (alive: the episode still runs at that sample);
-    values: (B,) V of the state at sample K.
+    rewards, alive: (B, K) for the samples 1..K (alive: the sample is executed, the episode has not
+    ended before it); values: (B,) V of the state at sample K; goes_on: (B,) whether the episode goes
+    on after sample K, so that V is bootstrapped.
     """
     K = rewards.shape[1]
     discount = gamma ** np.arange(K)  # (K,)
-    return (rewards * alive) @ discount + gamma ** K * alive[:, -1] * values
+    return (rewards * alive) @ discount + gamma ** K * goes_on * values
 
 
 def best_continuation(plan: Plan, situation: Situation, rules: RuleCost, rule: str, value: CriticCost,
@@ -69,13 +71,12 @@ def best_continuation(plan: Plan, situation: Situation, rules: RuleCost, rule: s
     rewards = sample_rewards(rho[:, :samples], target)  # (B, K)
     reached = pool.x[:, 1:samples + 1] >= situation.goal_x  # (B, K) the episode ends at the first such sample
     alive = np.cumsum(reached, axis=1) - reached == 0  # (B, K) no earlier sample reached the goal
-    alive_after = alive & ~reached  # the state at sample K is bootstrapped only if the episode goes on
+    goes_on = ~reached.any(axis=1)  # (B,) the state at sample K is bootstrapped only if the episode goes on
     # V at sample K, kept within what the target can be: no reward is positive, and none is below the
     # worst a sample can pay, forever. An untrained critic's value above 0 would otherwise win the max.
     worst = float(sample_rewards(np.array(-1.0), target)) / (1.0 - gamma) if gamma < 1 else -np.inf
     values = np.clip(value(pool, situation), worst, 0.0)  # (B,)
-    total = backed_up(rewards, alive, np.zeros(len(pool)), gamma) + gamma ** samples * alive_after[:, -1] * values
-    return float(total.max())
+    return float(backed_up(rewards, alive, values, goes_on, gamma).max())
 
 
 def bootstrap_cost(critic: Critic, samples: int = BOOTSTRAP) -> CriticCost:

@@ -32,7 +32,7 @@ def test_backed_up_is_the_discounted_sum_then_the_bootstrap(B, K, data):
     ends = data.draw(st.lists(st.integers(1, K + 1), min_size=B, max_size=B))  # first sample no longer alive
     alive = np.arange(1, K + 1)[None] < np.array(ends)[:, None]
     values = np.array(data.draw(st.lists(floats, min_size=B, max_size=B)))
-    out = backed_up(rewards, alive, values, GAMMA)
+    out = backed_up(rewards, alive, values, alive[:, -1], GAMMA)
     for b in range(B):  # the sum written out, sample by sample
         total, discount = 0.0, 1.0
         for k in range(K):
