@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from stlkit.errors import UsageError
-from stlkit.learning.rewards import TARGETS
+from stlkit.learning.rewards import TARGETS, VIOLATION_TARGETS
 
 #: What a state's value backs up (see `backup`).
 BACKUPS = ("policy", "best")
@@ -91,7 +91,7 @@ class Args:
         for name, ok, what in checks:
             if not ok:
                 raise UsageError(f"--{name.replace('_', '-')} must be {what}, got {getattr(self, name)!r}")
-        if self.backup == "best" and self.target == "robustness":
+        if self.backup == "best" and self.target not in VIOLATION_TARGETS:
             raise UsageError("--backup best needs a target that pays only violations (--target boolean or violation): "
                              "the best continuation of a reward that pays progress is the fastest candidate")
         if self.backup == "best" and self.teacher_horizon:

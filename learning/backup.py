@@ -24,12 +24,10 @@ import numpy as np
 
 from stlkit.learning.agent import CriticCost
 from stlkit.learning.critic import Critic
-from stlkit.learning.rewards import ROBUSTNESS_WEIGHT
+from stlkit.learning.rewards import ROBUSTNESS_WEIGHT, VIOLATION_TARGETS
 from stlkit.planner.plan import Plan, Situation
 from stlkit.planner.rules_cost import RuleCost
 
-#: The targets the best continuation backs up: each pays only a violation (stlkit.learning.rewards).
-TARGETS = ("boolean", "violation")
 #: The candidate sample [steps] whose state is bootstrapped: 2 s at 0.1 s, the last the critic values.
 BOOTSTRAP = 20
 
@@ -42,7 +40,7 @@ def sample_rewards(rho: np.ndarray, target: str) -> np.ndarray:
         return -(rho < 0).astype(float)
     if target == "violation":
         return -ROBUSTNESS_WEIGHT * np.maximum(0.0, -rho)
-    raise ValueError(f"the best continuation backs up {' or '.join(TARGETS)}, not {target!r}")
+    raise ValueError(f"the best continuation backs up {' or '.join(VIOLATION_TARGETS)}, not {target!r}")
 
 
 def backed_up(rewards: np.ndarray, alive: np.ndarray, values: np.ndarray, goes_on: np.ndarray,

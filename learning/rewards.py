@@ -82,6 +82,9 @@ def broken_reward(info: dict, rule: str) -> np.ndarray:
 #: in the hundreds; "violation", -10·max(0, -ρ); "boolean", -1 per step broken, minus the expected
 #: discounted time broken, at most 100 steps at γ = 0.99 (docs/learning.md compares them).
 TARGETS = {"robustness": 100.0, "violation": 10.0, "boolean": 10.0}
+#: The targets that pay only a violation: their value is never above 0, and the best continuation
+#: (`stlkit.learning.backup`) can back them up.
+VIOLATION_TARGETS = ("boolean", "violation")
 
 
 def step_rewards(info: dict, rule: str, goal_x: float, target: str = "robustness") -> np.ndarray:

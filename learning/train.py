@@ -265,8 +265,7 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
                     done = True
                     break
             if not done:
-                g = build_graph(executed_states(env, info), hops=len(critic.convs))  # the states of the last step
-                return g if g.num_graphs == 1 else g.subset([g.num_graphs - 1])
+                return last_state(info)
 
     def actor_situation():
         """The situation for the actor, the others cut to its own (shorter) horizon."""
@@ -299,7 +298,7 @@ def train(args: Args, scenarios: Sequence | None = None, progress: bool = True,
     # over the candidates by the critic as it is during the rollout (`stlkit.learning.backup`).
     judge = RuleCost.compile(actor.config.dt, load_rules(args.rules), names=(args.rule,), length=actor.config.length,
                              width=actor.config.width) if args.backup == "best" else None
-    bootstrap = bootstrap_cost(critic)
+    bootstrap = bootstrap_cost(critic) if args.backup == "best" else None
 
     def best_rollout(state: Graph | None, episode_return: float):
         """Planning cycles until T steps have been executed: the graphs (B,) of their planning instants,
