@@ -11,8 +11,11 @@ running values of those frames, kept in a ring of K. `φ S[a, inf] ψ` keeps the
 u[t] = max(ψ[t], min(φ[t], u[t − 1])) the same way.
 
 Vehicle axes are slots that keep their vehicle while it is in the window (the monitor's ring
-buffers). A slot given to a new vehicle starts afresh along every axis it indexes; an axis of
-length 1 is one the node does not depend on, so the monitor keeps at least two slots.
+buffers). Slot `VACANT` never holds a vehicle: its state is what the node has kept for a vehicle
+that has not been seen yet, whose signals are unobserved while the others' are not (in `φ S ψ`
+of the ego's ψ and a vehicle's φ, ψ's past still counts for a vehicle that has just appeared, as
+it does offline). A slot given to a new vehicle takes that state along every axis it indexes;
+an axis of length 1 is one the node does not depend on, so the monitor keeps at least two slots.
 
 The values equal the offline evaluator's (`stlkit.lang.compile`): NaN samples are skipped, a
 window with samples but none observed is NaN, an empty window (the first `a` frames) the
@@ -23,7 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Running"]
+__all__ = ["Running", "VACANT"]
+
+VACANT = 0  # the vehicle slot that never holds a vehicle
 
 
 class Running:
@@ -39,6 +44,7 @@ class Running:
         self._nodes: dict[object, _State] = {}
 
     def begin(self, frame: int, slots: int, fresh: np.ndarray) -> None:
+        """fresh: slots given to a new vehicle at this frame (never `VACANT`)."""
         self.frame, self.slots, self.fresh = int(frame), int(slots), np.asarray(fresh, dtype=np.int64)
 
     def window_values(self, key: object, now: np.ndarray, lo: int, is_min: bool) -> np.ndarray:
@@ -74,10 +80,9 @@ class _State:
             setattr(self, name, np.full(((lo + 1,) if ring else ()) + shape, fill))
         self.shape = tuple(shape)
         self.out = np.full((K,) + shape, np.nan)  # the node at frames f - K + 1 .. f
-        self.out_frames = np.full(K, -1, dtype=np.int64)
 
     def fit(self, shape: tuple[int, ...], slots: int, fresh: np.ndarray) -> None:
-        """Grow the state along the axes that gained slots; start fresh slots afresh."""
+        """Grow the state along the axes that gained slots; fresh slots take the vacant slot's state."""
         if shape != self.shape:
             grown = tuple(max(a, b) for a, b in zip(self.shape, shape))
             for name, (fill, ring) in self.STATE.items():
@@ -90,22 +95,15 @@ class _State:
         for axis, n in enumerate(self.shape):  # a loop over the node's vehicle axes
             if n > 1 and n == slots:
                 at = (slice(None),) * axis + (fresh,)
-                for name, (fill, ring) in self.STATE.items():
-                    getattr(self, name)[(slice(None),) * ring + at] = fill
-                self.out[(slice(None),) + at] = self._empty_or_unseen(axis, fresh)
+                vacant = (slice(None),) * axis + (slice(VACANT, VACANT + 1),)
+                for name, (_, ring) in self.STATE.items():
+                    a = getattr(self, name)
+                    a[(slice(None),) * ring + at] = a[(slice(None),) * ring + vacant]
+                self.out[(slice(None),) + at] = self.out[(slice(None),) + vacant]
 
-    def _empty_or_unseen(self, axis: int, fresh: np.ndarray) -> np.ndarray:
-        """What the node was at the kept frames for a vehicle that was not there: the identity
-        where the window was empty, NaN where it held samples."""
-        shape = list(self.out.shape)
-        shape[axis + 1] = len(fresh)
-        empty = (self.out_frames < self.lo).reshape((-1,) + (1,) * (len(shape) - 1))
-        return np.broadcast_to(np.where(empty, self.identity, np.nan), shape)
-
-    def _remember(self, value: np.ndarray, frame: int, T: int) -> np.ndarray:
+    def _remember(self, value: np.ndarray, T: int) -> np.ndarray:
         """Keep this frame's value; the values at the window's T frames (..., T), oldest first."""
         self.out = np.concatenate([self.out[1:], np.asarray(value)[None]])
-        self.out_frames = np.append(self.out_frames[1:], frame)
         return np.moveaxis(self.out[self.K - T:], 0, -1)
 
     def _then(self, ring: np.ndarray, newest: np.ndarray) -> np.ndarray:
@@ -130,7 +128,7 @@ class _Window(_State):
             value = self.acc
         else:
             value = np.full(self.shape, self.identity)  # the window [.., f - lo] is empty
-        return self._remember(value, frame, T)
+        return self._remember(value, T)
 
 
 def _padded(a: np.ndarray, shape: tuple[int, ...], fill=np.nan) -> np.ndarray:
@@ -165,4 +163,4 @@ class _Since(_State):
             value = np.where(self.seen, value, np.nan)
         else:
             value = np.full(self.shape, self.identity)
-        return self._remember(value, frame, T)
+        return self._remember(value, T)

@@ -8,15 +8,16 @@ judged frame by frame as a whole, as `check` judges it.
 
 State. The monitor keeps the last K frames, K = past reach + future reach + 1 of the rule that
 looks furthest, in ring buffers with one row per vehicle slot; a vehicle keeps its slot while it
-is seen within the last K frames, and a slot is reused only once its occupant has left the whole
-window, so no window mixes two vehicles. Each frame evaluates every rule with the offline
+is seen within the last K frames before the newest, and a slot is reused only once its occupant
+has left the whole window, so no window mixes two vehicles. Each frame evaluates every rule with the offline
 evaluator on its own window (its own K), so the cost of a frame is O(K · vehicles) whatever the
 length of the history, and the values are those of `check` on the same trace: the window holds
 every sample the value depends on. The robustness of the rule so far, the minimum of everything
 reported (unbounded `G`), is O(1) state, and so is an unbounded `O`, `H` or `S` inside a body
 (`stlkit.lang.running`): its running max, min or since-recurrence, to which each frame adds its
 operands' values at that frame; such a rule's trace holds every slot, so that the running
-values keep their vehicles (a vehicle unseen for longer than the window comes back as a new
+values keep their vehicles, and one slot that never holds a vehicle, whose running values are
+those of a vehicle not seen yet, from which a new vehicle's start (a vehicle unseen for longer than the window comes back as a new
 one, with fresh running values). Other unbounded windows inside a body (`F`, `G`, `U` without bound,
 and `O`, `H` or `S` of an operand that looks into the future) would need the whole future and
 are refused.
@@ -33,7 +34,7 @@ from stlkit.errors import UsageError
 from stlkit.lang.horizon import future_reach, past_reach, unbounded_past_looking_ahead
 from stlkit.lang.program import RuleSet, judged_body
 from stlkit.lang.registry import Trace
-from stlkit.lang.running import Running
+from stlkit.lang.running import VACANT, Running
 from stlkit.traffic.monitor import CompiledRule, compile_rules
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.traces import first_row, vehicle_signals
@@ -97,7 +98,7 @@ class Monitor:
         self._seen = np.zeros((0, K), dtype=bool)  # (S, K) which slot holds a vehicle at which frame
         self._slot_ids = np.zeros(0, dtype=np.int64)  # (S,) the id a slot holds, or last held
         self._fresh = np.zeros(0, dtype=np.int64)  # slots given to a new vehicle at the newest frame
-        if self._unbounded:
+        if self._unbounded:  # slot VACANT never holds a vehicle: running values start from its state
             self._grow(2)  # at least two slots: an axis of length 1 is then one a value does not depend on
         self._running = {name: Running(self._window[name]) for name in self._unbounded}
         self.so_far = {name: math.inf for name in self.names}  # min of everything reported
@@ -118,9 +119,9 @@ class Monitor:
 
     def _place(self, ids: np.ndarray, values: np.ndarray, col: int) -> None:
         """Write the frame's vehicles into their slots at ring column col (new vehicles get free slots)."""
-        self._seen[:, col] = False
+        live = self._seen.any(axis=1)  # (S,) slots whose vehicle was seen in the last K frames before this one
+        self._seen[:, col] = False  # column col held frame f - K, which leaves the window
         self._others[:, :, col] = np.nan
-        live = self._seen.any(axis=1)  # (S,) slots whose vehicle is still inside the window
         order = np.argsort(self._slot_ids[live], kind="stable")
         live_slots = np.flatnonzero(live)[order]
         live_ids = self._slot_ids[live_slots]
@@ -129,11 +130,11 @@ class Monitor:
             np.zeros(len(ids), dtype=bool)
         slots = np.empty(len(ids), dtype=np.int64)
         slots[known] = live_slots[at[known]]
-        free = np.flatnonzero(~live)
+        free = self._free(live)
         new = int((~known).sum())
         if new > len(free):
-            self._grow(new - len(free))
-            free = np.flatnonzero(~self._seen.any(axis=1))
+            live = np.concatenate([live, np.zeros(self._grow(new - len(free)), dtype=bool)])
+            free = self._free(live)
         slots[~known] = free[:new]
         self._fresh = slots[~known]
         self._slot_ids[slots[~known]] = ids[~known]
@@ -142,12 +143,19 @@ class Monitor:
         self._seen[slots, col] = True
         self._others[:, slots, col] = values
 
-    def _grow(self, extra: int) -> None:
+    def _free(self, live: np.ndarray) -> np.ndarray:
+        """The slots a new vehicle may take: not live, and not the vacant one of running values."""
+        free = np.flatnonzero(~live)
+        return free[free != VACANT] if self._unbounded else free
+
+    def _grow(self, extra: int) -> int:
+        """Add at least `extra` slots (doubling, so that growing is rare); how many were added."""
         n = max(extra, len(self._slot_ids), 8)
         C, K = self._others.shape[0], self._K
         self._others = np.concatenate([self._others, np.full((C, n, K), np.nan)], axis=1)
         self._seen = np.concatenate([self._seen, np.zeros((n, K), dtype=bool)])
         self._slot_ids = np.concatenate([self._slot_ids, np.full(n, -1, dtype=np.int64)])
+        return n
 
     # ------------------------------------------------------------------ evaluation
 

@@ -7,7 +7,7 @@ import functools
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from stlkit.errors import UsageError
@@ -90,6 +90,8 @@ rule LOOKS_AHEAD "an unbounded past window of an operand that looks ahead" (test
     G(O(F[0, 0.2 s](speed > 30 m/s)) -> speed > 0 m/s)
 rule SINCE "an unbounded since of every vehicle" (test):
     G(forall x: left_of(x, ego) -> !cut_in(x, ego) S[0.2 s, inf] (speed > 18.2 m/s))
+rule MIXED "an unbounded window of the ego and every vehicle together" (test):
+    G(forall x: H(speed > 18.2 m/s | !left_of(x, ego)) | O(speed < 17 m/s & in_front_of(x, ego)) | lane >= 1)
 rule EVENTUALLY "an unbounded future window" (test):
     G(F(speed > 30 m/s) | lane >= 0)
 """
@@ -127,16 +129,19 @@ def test_a_rule_of_another_form_is_judged_frame_by_frame_as_check_judges_it(rule
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(st.integers(0, 3), st.floats(0.0, 1.0))
+@example(seed=2, which=0.9375)  # SINCE: the ego's psi before a vehicle appears counts for it
 def test_unbounded_past_windows_keep_running_values_equal_to_the_offline_trace(rules, seed, which):
     """O and H since the first frame, of the ego and of every vehicle (whose slots are reused as
-    vehicles pass), one that opens 0.4 s back, one under a bounded window, and an unbounded S of
-    every vehicle: every frame as `check` gives it, with state that does not grow with the history."""
+    vehicles pass), one that opens 0.4 s back, one under a bounded window, an unbounded S of
+    every vehicle and windows of the ego and a vehicle together (where a vehicle's past before it
+    appeared is unobserved but the ego's is not): every frame as `check` gives it, with state
+    that does not grow with the history."""
     sc = recording(seed)
     ego = int(sc.traffic.ids[min(int(which * sc.traffic.num_vehicles), sc.traffic.num_vehicles - 1)])
-    names = ["OPEN", "EVER", "NESTED", "SINCE"]
+    names = ["OPEN", "EVER", "NESTED", "SINCE", "MIXED"]
     m, values = online(sc, ego, rules, names)
     assert m.delay == dict.fromkeys(names, 0)
-    assert m._window == {"OPEN": 1, "EVER": 1, "NESTED": 11, "SINCE": 1}  # O[0, 0.4 s] at 25 Hz, the newest frame
+    assert m._window == {"OPEN": 1, "EVER": 1, "NESTED": 11, "SINCE": 1, "MIXED": 1}  # O[0, 0.4 s] at 25 Hz, the newest frame
     for v in check(sc, rules, ego=[ego], rule_names=names):
         np.testing.assert_array_equal(values[v.rule], v.trace, err_msg=v.rule)
 
@@ -151,6 +156,19 @@ def test_a_long_ego_keeps_each_passing_vehicles_running_value_apart(rules):
         assert (v.trace < 0).any() and (v.trace > 0).any(), v.rule  # each rule both kept and broken here
     passing = len(set().union(*(set(o["id"].tolist()) for _, o in frames(sc, ego))))
     assert (m._slot_ids >= 0).sum() < passing  # slots were reused, their running values started afresh
+
+
+@pytest.mark.parametrize("name", ["SINCE", "MIXED"])
+def test_with_a_window_of_the_newest_frame_only_a_vehicle_keeps_its_slot_from_frame_to_frame(rules, name):
+    """Monitored alone, these rules keep one frame (K = 1): a vehicle seen at the previous frame
+    must still keep its slot and its running values."""
+    sc = recording(1)
+    ego = int(sc.traffic.ids[np.argmax(sc.traffic.count)])
+    m, values = online(sc, ego, rules, [name])
+    assert m._K == 1
+    trace = check(sc, rules, ego=[ego], rule_names=[name])[0].trace
+    np.testing.assert_array_equal(values[name], trace)
+    assert (trace < 0).any() and (trace > 0).any()
 
 
 @pytest.mark.parametrize("name, why", [("LOOKS_AHEAD", "its unbounded Once reads an operand that looks into the future"),
