@@ -87,7 +87,8 @@ def _independent(tracks: pd.DataFrame, meta: pd.DataFrame, rule: str) -> dict[in
     return out
 
 
-@pytest.mark.parametrize("rule", ["HEADWAY", "DHW", "CLOSING"])
+@pytest.mark.parametrize("rule", [pytest.param("HEADWAY", marks=pytest.mark.slow), "DHW",
+                                  pytest.param("CLOSING", marks=pytest.mark.slow)])  # end to end: one in the quick loop
 def test_own_rules_agree_frame_by_frame_with_pandas(capsys, highd, own, rule):
     code, out, err = run(capsys, "check", highd, "--rules", own, "--rule", rule, "--format", "json", "--trace")
     assert code in (0, 1), err

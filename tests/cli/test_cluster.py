@@ -40,8 +40,11 @@ def test_a_local_cluster_gives_the_report_of_one_process(folder, capsys, threads
     assert on_cluster["totals"]["R_G1"]["checked"] > 0
 
 
-def test_an_unreachable_scheduler_is_a_clear_error(folder, capsys, monkeypatch):
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch):
     from stlkit.traffic import cluster
+
+    folder = tmp_path
+    write_recording(generate_recording(GeneratorConfig(duration=1.0, seed=1), 1), folder / "01_tracks.csv")
 
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 0.5)
     assert main(["check", str(folder), "--scheduler", "tcp://127.0.0.1:9", "--quiet"]) == 2

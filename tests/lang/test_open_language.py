@@ -15,6 +15,7 @@ from stlkit.lang.parser import parse, parse_declarations, parse_formula
 from stlkit.lang.registry import Registry, Trace
 from stlkit.lang.semantics import Names, formula_errors
 from stlkit.testing import UNITS, formulas, traces, vehicle_traces
+from tests.examples import examples
 from tests.reference import Reference
 
 SIGNALS = ["a", "b"]
@@ -81,7 +82,7 @@ def test_vehicle_signals_match_reference(phi, vt):
     np.testing.assert_allclose(fast(phi, Trace(ego, others, present)), slow(phi, ego, others, present))
 
 
-@settings(max_examples=150)
+@settings(max_examples=examples(150))
 @given(formulas(SIGNALS, DT, max_leaves=4, max_samples=4, quantifiers=True, predicates=PREDICATES,
                 **{**OPEN, "vehicle_signals": VEHICLE_SIGNALS + ["d"]}),
        vehicle_traces(SIGNALS + VEHICLE_SIGNALS, VEHICLE_SIGNALS, max_vehicles=3, max_length=8))
@@ -106,7 +107,7 @@ def stack(parts):
     return {k: np.stack([p[k] for p in parts]) for k in parts[0]}
 
 
-@settings(max_examples=100)
+@settings(max_examples=examples(100))
 @given(formulas(SIGNALS, DT, max_leaves=4, max_samples=4, quantifiers=True, **OPEN), batches())
 def test_batch_equals_each_element(phi, items):
     ev = compile_formula(phi, DT)

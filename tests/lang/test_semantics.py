@@ -11,6 +11,7 @@ from stlkit.lang.compile import compile_formula, nth_largest
 from stlkit.lang.parser import parse_formula
 from stlkit.lang.registry import Registry, Trace
 from stlkit.testing import formulas, traces, vehicle_traces
+from tests.examples import examples
 from tests.reference import Reference
 
 SIGNALS = ["a", "b"]
@@ -175,7 +176,7 @@ def test_exists_at_least_is_nth_largest():
     np.testing.assert_allclose(rho3, [1.0, -np.inf])
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(st.integers(1, 7), st.integers(1, 8), st.integers(1, 5), st.data())
 def test_nth_largest_counts_ties_like_a_sort(n, vehicles, samples, data):
     """The selection behind exists>=n equals the n-th entry of a descending sort, ties and -inf included."""

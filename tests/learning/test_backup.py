@@ -12,6 +12,7 @@ from stlkit.planner.plan import rulebook_baseline
 from stlkit.planner.rules_cost import RuleCost
 from stlkit.planner.sim import EnvConfig, ReplayEnv
 from stlkit.planner.truck_and_sign import truck_and_sign
+from tests.examples import examples
 
 GAMMA = 0.99
 
@@ -24,7 +25,7 @@ def test_sample_rewards_pay_only_a_violation():
         sample_rewards(rho, "robustness")
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.integers(1, 4), st.integers(1, 6), st.data())
 def test_backed_up_is_the_discounted_sum_then_the_bootstrap(B, K, data):
     floats = st.floats(-5, 5, allow_nan=False)

@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from stlkit.learning.critic import Critic, MaxConv, evaluate
 from stlkit.learning.graph import StateBatch, build_graph
 from stlkit.learning.td import explained_variance, fit_value, make_optimizer
+from tests.examples import examples
 from tests.learning.test_graph import ROAD
 from tests.learning.test_graph import ordinary_traffic as traffic
 
@@ -81,7 +82,7 @@ def test_the_ego_hears_the_traffic():
     assert np.abs(evaluate(critic, s) - evaluate(critic, faster)).min() > 0
 
 
-@settings(max_examples=20)
+@settings(max_examples=examples(20))
 @given(seed=st.integers(0, 2**32 - 1), B=st.integers(1, 5), M=st.integers(0, 12))
 def test_permuting_the_other_vehicles_does_not_change_v(seed, B, M):
     rng = np.random.default_rng(seed)

@@ -20,6 +20,7 @@ from stlkit.learning.foresight import (
     tied_counts,
     within_table,
 )
+from tests.examples import examples
 
 # --------------------------------------------------------------------------- the AUC
 
@@ -39,7 +40,7 @@ samples = st.lists(st.tuples(st.integers(-3, 3).map(float) | st.floats(-1e3, 1e3
                    min_size=1, max_size=40)
 
 
-@settings(max_examples=200)
+@settings(max_examples=examples(200))
 @given(samples)
 def test_auc_equals_the_all_pairs_count(pairs):
     scores, labels = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
@@ -51,7 +52,7 @@ def test_auc_equals_the_all_pairs_count(pairs):
         assert got == pytest.approx(want, abs=1e-12)
 
 
-@settings(max_examples=100)
+@settings(max_examples=examples(100))
 @given(samples, st.lists(st.integers(0, 3), min_size=40, max_size=40), st.integers(0, 2**32 - 1))
 def test_resample_counts_equal_repeating_the_episodes(pairs, episode_of, seed):
     """An episode drawn k times weighs k: the AUC of counts c is that of the episodes repeated c times."""

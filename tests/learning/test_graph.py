@@ -18,6 +18,7 @@ from stlkit.learning.graph import (
     no_overtaking_distance,
 )
 from stlkit.traffic.world import Road, Sign, Traffic
+from tests.examples import examples
 
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0, (Sign("no_overtaking", 260.0), Sign("no_overtaking_end", 600.0)))
 L0, L1, L2 = 1.875, 5.625, 9.375  # lane centres [m]
@@ -222,7 +223,7 @@ def canonical(g: Graph) -> tuple:
     return g.x.numpy(), g.edge_index.numpy()[:, order], g.edge_attr.numpy()[order], g.ego_attr.numpy()
 
 
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 @given(seed=st.integers(0, 2**32 - 1), B=st.integers(1, 6), M=st.integers(0, 12))
 def test_batching_equals_one_by_one(seed, B, M):
     s = ordinary_traffic(np.random.default_rng(seed), B, M)

@@ -16,9 +16,9 @@ from stlkit.traffic.world import CHANNELS, EGO_LENGTH, EGO_WIDTH
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    """A generated highD recording (30 s), and the vehicle of direction 1 recorded longest (not the largest id)."""
+    """A generated highD recording (15 s), and the vehicle of direction 1 recorded longest (not the largest id)."""
     folder = tmp_path_factory.mktemp("rec")
-    write_recording(generate_recording(GeneratorConfig(duration=30.0, seed=3), 1), folder / "01_tracks.csv")
+    write_recording(generate_recording(GeneratorConfig(duration=15.0, seed=3), 1), folder / "01_tracks.csv")
     path = folder / "01_tracks.csv"
     tr = read_scenarios(path)[0].traffic
     k = int(np.argmax(np.where(tr.ids < tr.ids.max(), tr.count, 0)))
@@ -87,6 +87,7 @@ def test_bad_options_are_one_located_line_and_exit_2(recording, tmp_path, capsys
         assert str(path) in err  # located: the recording it is about
 
 
+@pytest.mark.slow  # end to end: `stlkit simulate --critic shipped` twice
 def test_critic_shipped_is_the_experiments_learned_planner(recording, tmp_path, capsys):
     from stlkit.learning.experiment import SHIPPED
 

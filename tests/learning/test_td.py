@@ -10,6 +10,7 @@ from stlkit.learning.critic import Critic
 from stlkit.learning.graph import Graph, StateBatch, build_graph
 from stlkit.learning.td import explained_variance, fit_value, gae, minibatches, next_values
 from stlkit.traffic.world import Road
+from tests.examples import examples
 
 
 def lambda_return(r, v, v_next, term, trunc, gamma, lam):
@@ -34,7 +35,7 @@ def lambda_return(r, v, v_next, term, trunc, gamma, lam):
     return out
 
 
-@settings(max_examples=100)
+@settings(max_examples=examples(100))
 @given(seed=st.integers(0, 2**32 - 1), T=st.integers(1, 40), lam=st.sampled_from([0.0, 0.5, 0.95, 1.0]),
        gamma=st.sampled_from([0.9, 0.99, 1.0]))
 def test_gae_matches_the_textbook_lambda_return(seed, T, lam, gamma):

@@ -10,6 +10,7 @@ from stlkit.planner import collision
 from stlkit.planner.collision import Obstacles, overlap
 from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
 from stlkit.traffic.world import Road, Traffic
+from tests.examples import examples
 
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0)
 CFG = PlannerConfig(level=0)
@@ -61,7 +62,7 @@ scenes = st.fixed_dictionaries({
 })
 
 
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 @given(scenes)
 def test_fan_collisions_agree_with_per_pair_shapely(scene):
     rng = np.random.default_rng(scene["seed"])

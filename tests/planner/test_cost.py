@@ -24,6 +24,7 @@ from stlkit.planner.cost import (
 )
 from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
 from stlkit.traffic.world import Road
+from tests.examples import examples
 
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0)
 CFG = PlannerConfig(level=1)
@@ -150,7 +151,7 @@ scenes = st.fixed_dictionaries({
 })
 
 
-@settings(max_examples=40)
+@settings(max_examples=examples(40))
 @given(scenes)
 def test_planner_never_picks_an_infeasible_or_colliding_candidate(scene):
     rng = np.random.default_rng(scene["seed"])

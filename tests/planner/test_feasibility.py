@@ -11,6 +11,7 @@ from stlkit.planner import feasibility
 from stlkit.planner.frenet import quartic_velocity_keeping, quintic
 from stlkit.planner.lattice import FrenetState, PlannerConfig, sample
 from stlkit.traffic.world import Road
+from tests.examples import examples
 
 ROAD = Road((0.0, 3.5, 7.0, 10.5), 0.0, 1000.0)
 CFG = PlannerConfig(level=0)
@@ -57,7 +58,7 @@ states = st.builds(FrenetState, st.floats(0, 100), st.floats(0, 35), st.floats(-
                    st.floats(-2, 2), st.floats(-3, 3))
 
 
-@settings(max_examples=40)
+@settings(max_examples=examples(40))
 @given(states)
 def test_feasibility_agrees_with_direct_computation(state):
     c = sample(state, ROAD, CFG)

@@ -17,6 +17,7 @@ from stlkit.planner.lattice import (
     target_speeds,
 )
 from stlkit.traffic.world import Road
+from tests.examples import examples
 
 THREE_LANES = Road((0.0, 3.75, 7.5, 11.25), 0.0, 1000.0)
 TWO_LANES = Road((0.0, 3.75, 7.5), 0.0, 1000.0)
@@ -81,7 +82,7 @@ def test_candidates_start_at_the_state_and_reach_their_targets(state, level):
     assert c.x is c.s and c.y is c.d
 
 
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 @given(states)
 def test_planar_quantities_agree_with_their_definitions(state):
     c = sample(state, THREE_LANES, PlannerConfig(level=0))

@@ -85,6 +85,7 @@ def test_reset_with_the_same_seed_repeats_the_episode(env):
     assert a[0] != c[0]
 
 
+@pytest.mark.slow  # end to end: eight closed-loop episodes of 20 s
 def test_closed_loop_episodes_never_collide_while_a_collision_free_candidate_exists(traffic):
     env = ReplayEnv(traffic, baseline(), EnvConfig(time_limit=20.0))
     endings = []

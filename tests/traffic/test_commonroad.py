@@ -72,6 +72,7 @@ def test_the_frame_of_an_arc_gives_its_polar_coordinates():
     assert not frame.project(np.array([[-60.0, 0.0]]))[3][0]  # before the line and its extension
 
 
+@pytest.mark.slow  # end to end: a recording through commonroad-io's files
 @pytest.mark.parametrize("radius", [500.0])
 def test_a_curved_copy_gives_the_same_verdicts_and_robustness(tmp_path, generated, radius):
     from stlkit.traffic.monitor import check
@@ -96,6 +97,7 @@ def test_a_curved_copy_gives_the_same_verdicts_and_robustness(tmp_path, generate
     assert worst < 0.01
 
 
+@pytest.mark.slow  # end to end: highD and commonroad-io files, there and back
 def test_highd_to_commonroad_and_back_keeps_every_state(tmp_path, generated):
     from stlkit.traffic.highd import read_recording, write_recording
 

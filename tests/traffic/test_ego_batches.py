@@ -17,6 +17,7 @@ from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.rulefiles import builtin_rules_dir, load_rules
 from stlkit.traffic.traces import ego_trace
+from tests.examples import examples
 
 OWN = """
 rule CLOSE "a past window over the others, arithmetic of the input's columns" (test):
@@ -53,7 +54,7 @@ def assert_same(batched, alone):
         np.testing.assert_array_equal(a.trace, b.trace)  # bit for bit, NaN where NaN
 
 
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=examples(3), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2), budget=st.sampled_from([1, 20_000, BUDGET]), direction=st.integers(0, 1))
 def test_batches_give_every_ego_its_own_verdicts(rules, monkeypatch, seed, budget, direction):
     """Whatever the batch size (one ego per batch, a few, many), every ego's trace and verdict is

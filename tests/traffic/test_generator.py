@@ -17,6 +17,7 @@ from stlkit.errors import UsageError
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.world import Scenario
+from tests.examples import examples
 
 SHORT = 20.0  # [s] recorded per property example: enough traffic to test, cheap to simulate
 FEATURE = 60.0  # [s] recorded for the feature tests
@@ -111,7 +112,7 @@ def assert_plausible(s: Scenario, config: GeneratorConfig) -> None:
             & (tr.width[truck] <= 2.55)).all()
 
 
-@settings(max_examples=6, deadline=None, phases=NO_SHRINK)
+@settings(max_examples=examples(6), deadline=None, phases=NO_SHRINK)
 @given(configs)
 def test_physics_holds_for_every_seed_and_option(config):
     scenarios = generate_recording(config)
@@ -125,7 +126,7 @@ def test_physics_holds_for_every_seed_and_option(config):
         assert_lane_changes_smooth(s)
 
 
-@settings(max_examples=3, deadline=None, phases=NO_SHRINK)
+@settings(max_examples=examples(3), deadline=None, phases=NO_SHRINK)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([2, 3]))
 def test_a_seed_gives_the_same_traffic_and_another_seed_other_traffic(seed, lanes):
     config = GeneratorConfig(duration=8.0, lanes=lanes, seed=seed)

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from stlkit.errors import DataError, StlError
 from stlkit.traffic.highd import lay_out, read_recording, recording_tables, write_recording
 from stlkit.traffic.world import Road, Scenario, Traffic
+from tests.examples import examples
 from tests.traffic.fixtures import highd_tables, set_cell, straight_scenarios, write_highd
 
 NAMES = ("tracks", "tracksMeta", "recordingMeta")
@@ -308,7 +309,7 @@ def test_neighbours_match_the_reference(case):
     pd.testing.assert_frame_equal(tracks[want.columns], want, check_dtype=False)
 
 
-@settings(max_examples=20)  # each example writes and reads files
+@settings(max_examples=examples(20))  # each example writes and reads files
 @given(st.integers(0, 2**32 - 1), st.integers(1, 8), st.integers(2, 60), st.sampled_from([2, 3]))
 def test_write_read_write_is_byte_identical_for_any_traffic(tmp_path_factory, seed, n, T, lanes):
     folder = tmp_path_factory.mktemp("rt")

@@ -22,6 +22,7 @@ from stlkit.traffic.predicates import REGISTRY
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.traces import ego_trace
 from stlkit.traffic.world import Road, Scenario, Traffic
+from tests.examples import examples
 
 DT = 0.1
 RULES = load_rules()
@@ -391,7 +392,7 @@ def situations(draw):
     return Scenario(Road(bounds, 0.0, 500.0), traffic, {"format": "test"}), arrays, length, width, present
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(situations())
 def test_new_predicates_agree_with_slow_references(drawn):
     sc, arrays, length, width, present = drawn
@@ -423,7 +424,7 @@ def test_new_predicates_agree_with_slow_references(drawn):
                 np.testing.assert_allclose(fast[i - 1, t], want, atol=1e-12, err_msg=name)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(situations())
 def test_the_defs_agree_with_loops_over_the_vehicles(drawn):
     # slow_leading_vehicle and exist_standing_leading_vehicle: the max over the others present of the

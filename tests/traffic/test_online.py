@@ -15,6 +15,7 @@ from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.monitor import check
 from stlkit.traffic.online import Monitor, frames
 from stlkit.traffic.rulefiles import load_rules
+from tests.examples import examples
 
 
 @functools.lru_cache(maxsize=None)
@@ -32,7 +33,7 @@ def online(scenario, ego_id, rules=None, names=None):
     return m, {name: np.array(v) for name, v in out.items()}
 
 
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(3), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 3), st.floats(0.0, 1.0))
 def test_the_builtin_rules_online_equal_the_offline_trace(seed, which):
     """Every frame of every built-in default rule, for an ego picked among the recording's vehicles."""
@@ -126,7 +127,7 @@ def test_a_rule_of_another_form_is_judged_frame_by_frame_as_check_judges_it(rule
     np.testing.assert_array_equal(values["FIRST"][20:], trace[:-20])
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@settings(max_examples=examples(4), deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(st.integers(0, 3), st.floats(0.0, 1.0))
 @example(seed=2, which=0.9375)  # SINCE: the ego's psi before a vehicle appears counts for it

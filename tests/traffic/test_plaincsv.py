@@ -14,6 +14,7 @@ from stlkit.errors import DataError
 from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.plaincsv import read_plain, sidecar_path, write_plain
 from stlkit.traffic.world import CHANNELS, Road, Scenario, Sign, Traffic
+from tests.examples import examples
 from tests.traffic.fixtures import set_cell, write_highd
 
 
@@ -104,7 +105,7 @@ def traffics(draw):
                    **rows)
 
 
-@settings(max_examples=40)  # each example writes and reads files
+@settings(max_examples=examples(40))  # each example writes and reads files
 @given(traffics())
 def test_any_traffic_round_trips_exactly(tmp_path_factory, traffic):
     folder = tmp_path_factory.mktemp("plain")

@@ -14,6 +14,7 @@ from stlkit.errors import TraceError, UsageError
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.training import CLEARANCE, WINDOW, cut, cut_scenario, cut_scenarios, free_start
 from stlkit.traffic.world import CHANNELS, Road, Scenario, Sign, Traffic
+from tests.examples import examples
 
 
 @functools.lru_cache(maxsize=None)
@@ -42,7 +43,7 @@ def snapshot(x, y, length, width, road: Road) -> Scenario:
 ROAD = Road((0.0, 3.75, 7.5, 11.25), 0.0, 420.0)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), density=st.sampled_from([8.0, 25.0]))
 def test_every_window_satisfies_its_constraints(seed, density):
     rec = recording(density)
@@ -92,7 +93,7 @@ def columns(draw):
 vehicles = st.one_of(scattered, columns())
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=examples(150), deadline=None)
 @given(vehicles, st.integers(0, 2**32 - 1))
 def test_gap_search_agrees_with_brute_force(cars, seed):
     x = np.array([c[0] for c in cars])

@@ -16,6 +16,7 @@ from stlkit.traffic import monitor
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.shared import shareable_quantifiers
+from tests.examples import examples
 
 RULES = """
 param v_slow = 12 m/s
@@ -57,7 +58,7 @@ def both(scenario, rules, names, monkeypatch, every: int = 3):
     return alone, shared
 
 
-@settings(max_examples=2, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@settings(max_examples=examples(2), deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                 HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 5))
 def test_the_builtin_rules_give_every_ego_its_own_values(seed, monkeypatch):
