@@ -451,7 +451,8 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     parts = BASELINE_PARTS
     stages = [out / "seeds" / str(s) / "result.json" for s in config.seeds] + \
              [out / "baselines" / f"{n}_{k}of{parts}.json" for n in BASELINES for k in range(parts)]
-    kept = all(p.exists() for p in stages)  # nothing to compute: the times are those of the run that computed
+    found = [p.exists() for p in stages]
+    kept = all(found)  # nothing to compute: the times are those of the run that computed
     clock = time.perf_counter()
     with ProcessPoolExecutor(max_workers=config.jobs, mp_context=get_context("spawn")) if config.jobs > 1 else \
             _Inline() as pool:
@@ -477,17 +478,26 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
                     [c.scenario for c in held if not c.family and c.kind in ("free", "highd")]
                     or [c.scenario for c in held], figures)
     summary = summarise(baselines, runs, held)
-    timings = {"cases_s": cases_s, "seeds_and_baselines_s": computed_s}
+    stages_s = sum(sum(r["wall_s"].values()) for r in runs.values()) + \
+        sum(f.result()["wall_s"] for f in base.values())
     if kept and (out / TIMINGS).exists():
-        timings = json.loads((out / TIMINGS).read_text())
+        timings = _timings(json.loads((out / TIMINGS).read_text()))
+    elif any(found):  # resumed: the earlier runs' wall times are unknown, the stages' own are not
+        timings = {"seconds": {"cases_s": cases_s, "stages_in_one_process_s": stages_s},
+                   "total_s": cases_s + stages_s / config.jobs, "resumed": True}
     else:
+        timings = {"seconds": {"cases_s": cases_s, "seeds_and_baselines_s": computed_s},
+                   "total_s": cases_s + computed_s, "resumed": False}
+    if not (kept and (out / TIMINGS).exists()):
         write_text(out / TIMINGS, json.dumps(timings) + "\n")
     results = {"config": config.to_json(), "cases": _case_table(all_cases), "shipped_seed": shipped,
-               "summary": summary, "targets": targets(summary, total_s=sum(timings.values())),
+               "summary": summary, "targets": targets(summary, total_s=timings["total_s"],
+                                                      at_least=timings["resumed"], jobs=config.jobs),
                "truck_and_sign_picture": truck, "heatmaps": maps,
                "seeds": {str(s): {k: v for k, v in r.items() if k != "episodes"} for s, r in runs.items()},
                "baselines": baselines, "learned": {str(s): r["episodes"] for s, r in runs.items()},
-               "timings": {**timings, "this_run_s": time.perf_counter() - started}, "machine": machine(config)}
+               "timings": {**timings["seconds"], "this_run_s": time.perf_counter() - started},
+               "resumed": timings["resumed"], "machine": machine(config)}
     results = _plain(results)
     write_text(out / "results.json", json.dumps(results) + "\n")
     write_markdown(results, out / "results.md")
@@ -495,6 +505,15 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     for t in results["targets"]:
         log(f"  {'met    ' if t['met'] else 'NOT met'}  {t['target']}: {t['detail']}")
     return results
+
+
+def _timings(stored: dict) -> dict:
+    """The wall times a run wrote (`TIMINGS`): seconds per step, their total, and whether the run
+    was resumed (its total is then a lower bound, the stages' own times over the processes); a
+    file of an older version holds the seconds alone."""
+    if "seconds" in stored:
+        return stored
+    return {"seconds": stored, "total_s": sum(stored.values()), "resumed": False}
 
 
 #: Options that change how fast an experiment runs, not what it finds.

@@ -159,8 +159,11 @@ def _nanmean(v) -> float:
     return float(np.mean(v)) if v else math.nan
 
 
-def targets(summary: dict, total_s: float | None = None) -> list[dict]:
-    """Each target of the issue the experiment answers: met or not, with its numbers."""
+def targets(summary: dict, total_s: float | None = None, at_least: bool = False, jobs: int = 1) -> list[dict]:
+    """Each target of the issue the experiment answers: met or not, with its numbers.
+
+    total_s [s]: the wall time of training and evaluation; `at_least`: it is a lower bound (a
+    resumed run: its stages' own times spread over `jobs` processes, plus the episodes)."""
     out = []
     need = summary["foresight_required"]["R_I6"]
     kept = need["learned_kept"]
@@ -200,8 +203,12 @@ def targets(summary: dict, total_s: float | None = None) -> list[dict]:
                     "detail": f"mean over seeds {_num(a)} (seeds: {', '.join(_num(x) for x in f['critic_auc_per_seed'])}); "
                               f"the baseline's rule cost {_num(f['baseline_auc_mean'])}"})
     if total_s is not None:
-        out.append({"target": "training and evaluation of all seeds <= 90 min", "met": bool(total_s <= BUDGET_S),
-                    "detail": f"{total_s / 60:.1f} min"})
+        detail = f"{total_s / 60:.1f} min"
+        if at_least:
+            detail = (f"at least {detail}: the run was resumed, so this is its stages' own times over {jobs} "
+                      "process(es), plus building the episodes")
+        out.append({"target": "training and evaluation of all seeds <= 90 min",  # a lower bound shows no more than that
+                    "met": bool(total_s <= BUDGET_S and not at_least), "detail": detail})
     return out
 
 

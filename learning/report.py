@@ -173,7 +173,9 @@ def markdown(r: dict, figures: str = "figures") -> str:
     if m:
         lines += [f"On {m['cpu_cores']} CPU cores ({m['processor']}), {m['jobs']} process(es), torch {m['torch']} on "
                   f"{m['torch_threads']} thread(s) each, numpy {m['numpy']}, Python {m['python']}. The times are those "
-                  "of the run that computed the stages; *this run* is that of the run that wrote this page.", ""]
+                  "of the run that computed the stages; *this run* is that of the run that wrote this page."
+                  + (" The run was stopped and resumed, so its whole wall time is unknown: *stages in one process* "
+                     "is the sum of every stage's own time." if r.get("resumed") else ""), ""]
     lines += ["| step | time |", "|---|---|"]
     lines += [f"| {k.removesuffix('_s').replace('_', ' ')} | {_minutes(v)} |" for k, v in tm.items()]
     lines += ["", "| seed | " + " | ".join(next(iter(s["wall_s"].values()))) + " |",

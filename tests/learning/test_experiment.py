@@ -109,6 +109,29 @@ def test_an_unfinished_experiment_ships_the_best_of_its_finished_seeds(tiny, tmp
         ship(part, tmp_path / "none")
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("tiny_experiment")
+def test_a_resumed_experiment_reports_its_time_as_a_lower_bound(tiny, tmp_path):
+    import shutil
+    from dataclasses import replace
+
+    from stlkit.learning.experiment import TIMINGS, run
+
+    out, config, results, _ = tiny
+    assert results["resumed"] is False
+    part = tmp_path / "part"
+    shutil.copytree(out, part)
+    for name in ("results.json", TIMINGS, "baselines/keep_right_1of2.json"):
+        (part / name).unlink()  # stopped before one baseline part, and before the end
+    again = run(replace(config, out=part), log=lambda line: None)
+    assert again["summary"] == results["summary"]
+    stages = [json.loads(p.read_text())["wall_s"] for p in (part / "baselines").glob("*.json")]
+    stages += [sum(json.loads(p.read_text())["wall_s"].values()) for p in (part / "seeds").glob("*/result.json")]
+    assert again["resumed"] is True and again["timings"]["stages_in_one_process_s"] == pytest.approx(sum(stages))
+    [t] = [t for t in again["targets"] if t["target"].startswith("training and evaluation")]
+    assert not t["met"] and t["detail"].startswith("at least")
+
+
 # --------------------------------------------------------------------------- statistics by hand
 
 

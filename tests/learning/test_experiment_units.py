@@ -203,6 +203,29 @@ def test_the_report_holds_the_numbers_given(tmp_path):
     assert write_markdown(r, tmp_path / "results.md", figures="pictures").read_text() == text
 
 
+def test_a_resumed_runs_time_is_a_lower_bound_that_meets_no_budget():
+    from stlkit.learning.outcomes import BUDGET_S, targets
+
+    summary = results()["summary"]
+    time_target = lambda **k: targets(summary, **k)[-1]  # noqa: E731
+    assert time_target(total_s=BUDGET_S)["met"] and time_target(total_s=BUDGET_S)["detail"] == "90.0 min"
+    assert not time_target(total_s=BUDGET_S + 1)["met"]
+    bound = time_target(total_s=600.0, at_least=True, jobs=2)
+    assert not bound["met"]  # 10 min at least: the whole run may still have taken longer than 90
+    assert bound["detail"].startswith("at least 10.0 min: the run was resumed") and "over 2 process(es)" in bound["detail"]
+    text = markdown({**results(), "resumed": True}, figures="pictures")
+    assert "The run was stopped and resumed, so its whole wall time is unknown" in text
+
+
+def test_timings_written_before_a_run_could_be_resumed_read_as_a_whole_run():
+    from stlkit.learning.experiment import _timings
+
+    assert _timings({"cases_s": 30.0, "seeds_and_baselines_s": 600.0}) == \
+        {"seconds": {"cases_s": 30.0, "seeds_and_baselines_s": 600.0}, "total_s": 630.0, "resumed": False}
+    stored = {"seconds": {"cases_s": 1.0, "stages_in_one_process_s": 8.0}, "total_s": 5.0, "resumed": True}
+    assert _timings(stored) == stored
+
+
 # --------------------------------------------------------------------------- the figures
 
 
