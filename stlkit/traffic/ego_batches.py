@@ -179,8 +179,7 @@ def ego_batch(scenario: Scenario, egos: np.ndarray, shared=None) -> EgoBatch:
     ego = first_row(window_signals(tr, own, rotated))
     tables = None
     if shared:
-        ego_rows = tr.offsets[egos][around.ego] + tr.row_sample[around.rows] - tr.start[egos][around.ego]
-        tables = shared.beside(ego_rows, around)
+        tables = shared.beside(shared.ego_rows(egos[around.ego], around.rows), around)
     trace = Trace(ego, window_signals(tr, around, rotated), around.present, context=scenario.road, shared=tables)
     return EgoBatch(trace, egos, tr.start[egos], length)
 

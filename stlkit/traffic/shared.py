@@ -81,6 +81,14 @@ class SharedQuantifiers:
         for node, outer in shareable_quantifiers(formulas, names):
             body = compile_open(node.body, dt, (outer, node.var), registry=registry, params=values, defs=rules.defs)
             self.tables[node] = self._table(node, body)
+        # Every table's values and slots stacked, so that an ego batch gathers its rows once for all:
+        # (2 Q, R) and (sum of n, R), table q's rows at [2 q, 2 q + 2) and [first[q], first[q + 1]).
+        tables = list(self.tables.values())
+        self._values = np.concatenate([t.values for t in tables]) if tables else np.zeros((0, len(order)))
+        self._slots = np.concatenate([t.slots for t in tables]) if tables else np.zeros((0, len(order)), np.int16)
+        self._first = np.cumsum([0] + [t.n for t in tables])
+        for t, q in zip(tables, range(len(tables))):  # the tables become views of the stacks
+            t.values, t.slots = self._values[2 * q:2 * q + 2], self._slots[self._first[q]:self._first[q + 1]]
 
     def __bool__(self) -> bool:
         return bool(self.tables)
@@ -101,9 +109,9 @@ class SharedQuantifiers:
             lo, hi = np.searchsorted(sample_sorted, [a, b])
             rows = self._order[lo:hi]  # (r,) rows of frames a..b-1
             trace, present = self._slot_trace(rows, a, b)
-            v = np.broadcast_to(body(trace), (M, M, b - a)).copy()  # (x slot, y slot, frame)
-            fill = np.inf if lowest else -np.inf
-            v[np.isnan(v) | ~present[None]] = fill  # absent and unobserved y count as the identity
+            value = body(trace)  # (x slot, y slot, frame), or broadcastable to it
+            fill = np.inf if lowest else -np.inf  # absent and unobserved y count as the identity
+            v = np.where(np.isnan(value) | ~present[None], fill, np.broadcast_to(value, (M, M, b - a)))
             best, slots = _best(v, n + 1, lowest)  # (n + 1, M, b - a) each
             col = self._sample[rows] - a
             table.values[:, rows] = best[n - 1:, self._slot[rows], col]  # the n-th and the n + 1-th
@@ -137,9 +145,12 @@ class SharedQuantifiers:
         """Each quantifier's values (N, T) for the vehicles of `around`, with vehicle k as the ego."""
         if not self.tables:
             return {}
+        return self.beside(self.ego_rows(k, around.rows), around)
+
+    def ego_rows(self, k: np.ndarray | int, rows: np.ndarray) -> np.ndarray:
+        """The row of ego k (one, or one per row) at the frame of each of `rows` (r,)."""
         tr = self.scenario.traffic
-        ego_rows = tr.offsets[k] + self._sample[around.rows] - tr.start[k]  # (r,) the ego's row at each row's frame
-        return self.beside(ego_rows, around)
+        return tr.offsets[k] + self._sample[rows] - tr.start[k]
 
     def beside(self, ego_rows: np.ndarray, around) -> dict[s.Formula, np.ndarray]:
         """Each quantifier's values for the rows of `around` (a cut: `rows`, `spread`), each row
@@ -149,11 +160,12 @@ class SharedQuantifiers:
             return {}
         rows = around.rows  # (r,) rows of the other vehicles in the window
         at = self._slot[ego_rows]  # (r,) the ego's slot at each row's frame
+        values = self._values[:, rows]  # (2 Q, r) each table's n-th and n + 1-th best
+        among = self._slots[:, rows] == at  # (sum of n, r) the ego is that one of a table's n best
         out = {}
-        for node, t in self.tables.items():
-            ego_among = (t.slots[:, rows] == at).any(axis=0)  # the ego is one of the n best
-            value = np.where(ego_among, t.values[1, rows], t.values[0, rows])
-            out[node] = around.spread(value)
+        for q, node in enumerate(self.tables):  # a loop over the quantifiers (R_I2: three)
+            ego_among = among[self._first[q]:self._first[q + 1]].any(axis=0)
+            out[node] = around.spread(np.where(ego_among, values[2 * q + 1], values[2 * q]))
         return out
 
 
@@ -167,15 +179,18 @@ class _Table:
 
 
 def _best(v: np.ndarray, k: int, lowest: bool) -> tuple[np.ndarray, np.ndarray]:
-    """The k best along axis 1 of v (M, M, T), ties in slot order, and their slots: (k, M, T) each."""
-    rest = v.copy()
-    values = np.empty((k,) + v.shape[:1] + v.shape[2:])
+    """The k best along axis 1 of v (M, M, T), ties in slot order, and their slots: (k, M, T) each.
+
+    The passes run over a copy with the y axis last, (M, T, M): a reduction along contiguous
+    memory takes half the time of one along the middle axis, for the same picks."""
+    rest = np.ascontiguousarray(np.moveaxis(v, 1, -1))  # (M, T, M) a copy, y last
+    values = np.empty((k,) + rest.shape[:2])
     slots = np.empty_like(values, dtype=np.int32)
     pick, gone = (np.argmin, np.inf) if lowest else (np.argmax, -np.inf)
     for i in range(k):  # k <= n + 1 passes over the pairs
-        j = pick(rest, axis=1)[:, None, :]  # (M, 1, T)
-        values[i] = np.take_along_axis(rest, j, axis=1)[:, 0, :]
-        slots[i] = j[:, 0, :]
-        np.put_along_axis(rest, j, gone, axis=1)
+        j = pick(rest, axis=-1)[..., None]  # (M, T, 1)
+        values[i] = np.take_along_axis(rest, j, axis=-1)[..., 0]
+        slots[i] = j[..., 0]
+        np.put_along_axis(rest, j, gone, axis=-1)
     return values, slots
 
