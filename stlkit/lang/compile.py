@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -683,12 +683,27 @@ def compile_open(formula: s.Formula, dt: float, variables: tuple[str, ...], *, r
     formula's value for every choice of vehicles, before any quantifier reduces them. The
     explanation of a verdict reads which vehicle decided it from here.
     """
+    many = compile_open_together([formula], dt, variables, registry=registry, params=params, defs=defs)
+    return lambda trace: many(trace)[0]
+
+
+def compile_open_together(formulas: Sequence[s.Formula], dt: float, variables: tuple[str, ...], *,
+                          registry: Registry, params: Mapping[str, float],
+                          defs: Mapping[str, s.Def] | None = None) -> Callable[[Trace], list[np.ndarray]]:
+    """`compile_open` of several formulas over the same variables in one compilation: a part they
+    share (R_I2's three traffic conditions share `in_same_lane(x, y) & in_front_of(x, y)`) is
+    computed once per trace for all of them."""
     keep_large_arrays_on_heap()
     names = Names(registry, {**registry.default_params(), **params}, dict(defs or {}))
     env = Env(names, float(dt), {EGO: None, **{v: i + 1 for i, v in enumerate(variables)}}, len(variables))
-    fn = _compile(formula, env)
+    fns = [_compile(f, env) for f in formulas]
     all_params = names.params
-    return lambda trace: np.asarray(fn(Context(trace, all_params)), dtype=float)
+
+    def evaluate(trace: Trace) -> list[np.ndarray]:
+        ctx = Context(trace, all_params)  # one evaluation: one cache for the shared parts
+        return [np.asarray(fn(ctx), dtype=float) for fn in fns]
+
+    return evaluate
 
 
 def robustness(formula: s.Formula | str, signals: Trace | Mapping[str, np.ndarray], dt: float,

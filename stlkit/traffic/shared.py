@@ -20,7 +20,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from stlkit.lang import syntax as s
-from stlkit.lang.compile import compile_open, outer_variable
+from stlkit.lang.compile import compile_open_together, outer_variable
 from stlkit.lang.program import RuleSet
 from stlkit.lang.registry import Trace
 from stlkit.lang.semantics import Names
@@ -77,30 +77,33 @@ class SharedQuantifiers:
         self._slot[order] = np.arange(len(order)) - frame_start  # (R,) rank among the frame's vehicles
         self._order = order
         self.width = int(self._slot.max()) + 1 if len(order) else 0  # M: most vehicles in one frame
-        self.tables: dict[s.Formula, _Table] = {}
-        for node, outer in shareable_quantifiers(formulas, names):
-            body = compile_open(node.body, dt, (outer, node.var), registry=registry, params=values, defs=rules.defs)
-            self.tables[node] = self._table(node, body)
         # Every table's values and slots stacked, so that an ego batch gathers its rows once for all:
         # (2 Q, R) and (sum of n, R), table q's rows at [2 q, 2 q + 2) and [first[q], first[q + 1]).
-        tables = list(self.tables.values())
-        self._values = np.concatenate([t.values for t in tables]) if tables else np.zeros((0, len(order)))
-        self._slots = np.concatenate([t.slots for t in tables]) if tables else np.zeros((0, len(order)), np.int16)
-        self._first = np.cumsum([0] + [t.n for t in tables])
-        for t, q in zip(tables, range(len(tables))):  # the tables become views of the stacks
-            t.values, t.slots = self._values[2 * q:2 * q + 2], self._slots[self._first[q]:self._first[q + 1]]
+        found = shareable_quantifiers(formulas, names)
+        R, M = len(order), self.width
+        self._first = np.cumsum([0] + [_at_least(node) for node, _ in found])
+        self._values = np.empty((2 * len(found), R))
+        self._slots = np.empty((int(self._first[-1]), R), dtype=np.int16 if M < 2**15 else np.int32)
+        self.tables: dict[s.Formula, _Table] = {
+            node: _Table(_at_least(node), self._values[2 * q:2 * q + 2], self._slots[self._first[q]:self._first[q + 1]])
+            for q, (node, _) in enumerate(found)}
+        groups: dict[tuple[str, str], list[s.Forall | s.Exists]] = {}
+        for node, outer in found:  # quantifiers over the same variables are computed together
+            groups.setdefault((outer, node.var), []).append(node)
+        for variables, nodes in groups.items():
+            bodies = compile_open_together([node.body for node in nodes], dt, variables, registry=registry,
+                                           params=values, defs=rules.defs)
+            self._fill(nodes, bodies)
 
     def __bool__(self) -> bool:
         return bool(self.tables)
 
     # ------------------------------------------------------------------ once per scenario
 
-    def _table(self, node: s.Forall | s.Exists, body) -> _Table:
-        """The n-th and n + 1-th best values over y of every row x, and the slots of the n best."""
-        n = node.at_least if isinstance(node, s.Exists) else 1
-        lowest = isinstance(node, s.Forall)
-        R, M = len(self._slot), self.width
-        table = _Table(n, np.empty((2, R)), np.empty((n, R), dtype=np.int16 if M < 2**15 else np.int32))
+    def _fill(self, nodes: list[s.Forall | s.Exists], bodies) -> None:
+        """Each node's table: the n-th and n + 1-th best values over y of every row x, and the
+        slots of the n best, from its body; the bodies of one trace of frames evaluated together."""
+        M = self.width
         T = self.scenario.traffic.num_samples
         step = max(1, BLOCK // max(M * M, 1))
         sample_sorted = self._sample[self._order]
@@ -109,14 +112,14 @@ class SharedQuantifiers:
             lo, hi = np.searchsorted(sample_sorted, [a, b])
             rows = self._order[lo:hi]  # (r,) rows of frames a..b-1
             trace, present = self._slot_trace(rows, a, b)
-            value = body(trace)  # (x slot, y slot, frame), or broadcastable to it
-            fill = np.inf if lowest else -np.inf  # absent and unobserved y count as the identity
-            v = np.where(np.isnan(value) | ~present[None], fill, np.broadcast_to(value, (M, M, b - a)))
-            best, slots = _best(v, n + 1, lowest)  # (n + 1, M, b - a) each
-            col = self._sample[rows] - a
-            table.values[:, rows] = best[n - 1:, self._slot[rows], col]  # the n-th and the n + 1-th
-            table.slots[:, rows] = slots[:n, self._slot[rows], col]
-        return table
+            slot, col = self._slot[rows], self._sample[rows] - a
+            for node, value in zip(nodes, bodies(trace)):  # value: (x slot, y slot, frame), or broadcastable
+                table, n, lowest = self.tables[node], _at_least(node), isinstance(node, s.Forall)
+                fill = np.inf if lowest else -np.inf  # absent and unobserved y count as the identity
+                v = np.where(np.isnan(value) | ~present[None], fill, np.broadcast_to(value, (M, M, b - a)))
+                best, slots = _best(v, n + 1, lowest)  # (n + 1, M, b - a) each
+                table.values[:, rows] = best[n - 1:, slot, col]  # the n-th and the n + 1-th
+                table.slots[:, rows] = slots[:n, slot, col]
 
     def _slot_trace(self, rows: np.ndarray, a: int, b: int) -> tuple[Trace, np.ndarray]:
         """The vehicles of frames a..b-1 in their slots: each column holds that frame's vehicles."""
@@ -167,6 +170,11 @@ class SharedQuantifiers:
             ego_among = among[self._first[q]:self._first[q + 1]].any(axis=0)
             out[node] = around.spread(np.where(ego_among, values[2 * q + 1], values[2 * q]))
         return out
+
+
+def _at_least(node: s.Forall | s.Exists) -> int:
+    """n: the quantifier holds for at least n vehicles (1 for `forall` and `exists`)."""
+    return node.at_least if isinstance(node, s.Exists) else 1
 
 
 class _Table:
