@@ -70,8 +70,8 @@ class SharedQuantifiers:
         names = Names(registry, values, dict(rules.defs))
         self.scenario, self.rotated = scenario, rotated
         tr = scenario.traffic
-        self._sample = tr.row_sample  # (R,)
-        order = np.lexsort((tr.row_vehicle, self._sample))  # rows by frame, then vehicle
+        self._sample, self._vehicle = tr.row_sample, tr.row_vehicle  # (R,) each row's frame and vehicle
+        order = np.lexsort((self._vehicle, self._sample))  # rows by frame, then vehicle
         frame_start = np.searchsorted(self._sample[order], self._sample[order], side="left")
         self._slot = np.empty(len(order), dtype=np.int64)
         self._slot[order] = np.arange(len(order)) - frame_start  # (R,) rank among the frame's vehicles
@@ -103,38 +103,51 @@ class SharedQuantifiers:
     def _fill(self, nodes: list[s.Forall | s.Exists], bodies) -> None:
         """Each node's table: the n-th and n + 1-th best values over y of every row x, and the
         slots of the n best, from its body; the bodies of one trace of frames evaluated together."""
-        M = self.width
-        T = self.scenario.traffic.num_samples
-        step = max(1, BLOCK // max(M * M, 1))
-        sample_sorted = self._sample[self._order]
-        for a in range(0, T, step):  # blocks of frames: the pairs of one block fit in memory
-            b = min(a + step, T)
-            lo, hi = np.searchsorted(sample_sorted, [a, b])
-            rows = self._order[lo:hi]  # (r,) rows of frames a..b-1
-            trace, present = self._slot_trace(rows, a, b)
-            slot, col = self._slot[rows], self._sample[rows] - a
+        for rows, col, width, frames in self._blocks():
+            trace, present = self._slot_trace(rows, col, width, frames)
+            slot = self._slot[rows]
             for node, value in zip(nodes, bodies(trace)):  # value: (x slot, y slot, frame), or broadcastable
                 table, n, lowest = self.tables[node], _at_least(node), isinstance(node, s.Forall)
                 fill = np.inf if lowest else -np.inf  # absent and unobserved y count as the identity
-                v = np.where(np.isnan(value) | ~present[None], fill, np.broadcast_to(value, (M, M, b - a)))
-                best, slots = _best(v, n + 1, lowest)  # (n + 1, M, b - a) each
+                v = np.where(np.isnan(value) | ~present[None], fill, np.broadcast_to(value, (width, width, frames)))
+                best, slots = _best(v, n + 1, lowest)  # (n + 1, width, frames) each
                 table.values[:, rows] = best[n - 1:, slot, col]  # the n-th and the n + 1-th
                 table.slots[:, rows] = slots[:n, slot, col]
 
-    def _slot_trace(self, rows: np.ndarray, a: int, b: int) -> tuple[Trace, np.ndarray]:
-        """The vehicles of frames a..b-1 in their slots: each column holds that frame's vehicles."""
+    def _blocks(self):
+        """Blocks of frames whose pairs fit in memory: (rows (r,), each row's column (r,), the
+        block's width, its number of frames). The bodies have no temporal operator, so a column
+        is a frame whatever the frames beside it: the frames go in order of their number of
+        vehicles, and each block is as wide as its fullest frame, so that the pairs evaluated
+        are about those that exist rather than the fullest frame's number squared for every frame."""
+        counts = np.bincount(self._sample, minlength=self.scenario.traffic.num_samples)  # (T,) vehicles per frame
+        by_count = np.argsort(counts, kind="stable")
+        by_count = by_count[counts[by_count] > 0]  # (F,) the frames with vehicles, emptiest first
+        first = np.concatenate([[0], np.cumsum(counts)])  # each frame's first position in self._order
+        c = counts[by_count]
+        i = 0
+        while i < len(by_count):  # a loop over blocks (a few dozen in a recording)
+            cost = np.arange(1, len(c) - i + 1) * c[i:].astype(np.int64) ** 2  # elements of blocks i..j, growing
+            j = i + max(1, int(np.searchsorted(cost, BLOCK, side="right")))
+            frames, n = by_count[i:j], c[i:j]
+            col = np.repeat(np.arange(j - i), n)  # (r,) the column of each row
+            at = np.repeat(first[frames], n) + np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+            yield self._order[at], col, int(n.max()), j - i
+            i = j
+
+    def _slot_trace(self, rows: np.ndarray, col: np.ndarray, width: int, frames: int) -> tuple[Trace, np.ndarray]:
+        """The vehicles of some frames in their slots: column col[i] holds row i's frame."""
         tr = self.scenario.traffic
-        M = self.width
-        slot, col = self._slot[rows], self._sample[rows] - a
-        present = np.zeros((M, b - a), dtype=bool)
+        slot = self._slot[rows]
+        present = np.zeros((width, frames), dtype=bool)
         present[slot, col] = True
 
-        def dense(values: np.ndarray) -> np.ndarray:  # (rows,) -> (M, b - a)
-            out = np.full((M, b - a), np.nan)
+        def dense(values: np.ndarray) -> np.ndarray:  # (rows,) -> (width, frames)
+            out = np.full((width, frames), np.nan)
             out[slot, col] = values
             return out
 
-        k = tr.row_vehicle[rows]
+        k = self._vehicle[rows]
         columns = {name: (lambda v=v: dense(v[rows])) for name, v in tr.columns.items()}
         columns.update({name: (lambda v=v: dense(v[k])) for name, v in tr.vehicle_columns.items()})
         box = None if tr.box is None else (lambda: (dense(tr.box[rows, 0]), dense(tr.box[rows, 1])))
