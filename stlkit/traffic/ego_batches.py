@@ -41,10 +41,10 @@ def batchable(bodies: list[s.Formula], rules: RuleSet, dt: float, params=None) -
     vehicle by vehicle (a plugin's function might look along time or across the vehicles, and
     see the padding)."""
     names = rules.names(rules.registry, params)
-    return all(future_reach(b, dt, names) == 0 for b in bodies) and all(_built_in(b, rules) for b in bodies)
+    return all(future_reach(b, dt, names) == 0 for b in bodies) and all(built_in(b, rules) for b in bodies)
 
 
-def _built_in(f: s.Formula, rules: RuleSet) -> bool:
+def built_in(f: s.Formula, rules: RuleSet) -> bool:
     """Whether f (defs followed) calls only built-in traffic predicates and reads only built-in
     signals or the input's own columns."""
     registry = rules.registry

@@ -24,6 +24,7 @@ from stlkit.lang.compile import compile_open_together, outer_variable
 from stlkit.lang.program import RuleSet
 from stlkit.lang.registry import Trace
 from stlkit.lang.semantics import Names
+from stlkit.traffic.ego_batches import built_in
 from stlkit.traffic.traces import vehicle_signals
 from stlkit.traffic.world import Cut, Scenario
 
@@ -79,7 +80,9 @@ class SharedQuantifiers:
         self.width = int(self._slot.max()) + 1 if len(order) else 0  # M: most vehicles in one frame
         # Every table's values and slots stacked, so that an ego batch gathers its rows once for all:
         # (2 Q, R) and (sum of n, R), table q's rows at [2 q, 2 q + 2) and [first[q], first[q + 1]).
-        found = shareable_quantifiers(formulas, names)
+        # A plugin's function might look along time or across the vehicles: it would see frames
+        # and slots side by side here, so a quantifier that calls one is evaluated ego by ego.
+        found = [(node, outer) for node, outer in shareable_quantifiers(formulas, names) if built_in(node, rules)]
         R, M = len(order), self.width
         self._first = np.cumsum([0] + [_at_least(node) for node, _ in found])
         self._values = np.empty((2 * len(found), R))

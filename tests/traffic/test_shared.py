@@ -91,3 +91,41 @@ def test_which_quantifiers_are_shared(rules):
     nested = shareable_quantifiers([parse_formula("forall x: exists y: in_front_of(x, y) & (exists z: in_front_of(y, z))")],
                                    names)
     assert [(q.var, outer) for q, outer in nested] == [("z", "y")]  # only the innermost: the others hold one
+
+
+LOOKS_BACK = '''\
+import numpy as np
+
+import stlkit
+
+REGISTRY = stlkit.Registry()
+
+
+@REGISTRY.predicate("vehicle", "vehicle")
+def faster_than_before(ctx, a, b):
+    """a faster now than b one sample earlier: it reads along time."""
+    before = np.concatenate([b.vx[..., :1], b.vx[..., :-1]], axis=-1)
+    return (a.vx - before) / 10.0
+'''
+
+
+def test_a_quantifier_that_calls_a_plugin_is_not_shared(tmp_path, monkeypatch):
+    """A plugin's predicate may read along time (this one does): shared, it would see frames of
+    different times side by side and slots that change vehicle; it is evaluated ego by ego."""
+    from stlkit.traffic.plugins import load_plugins
+    from stlkit.traffic.predicates import REGISTRY
+    from stlkit.traffic.shared import SharedQuantifiers
+
+    plugin = tmp_path / "looks_back.py"
+    plugin.write_text(LOOKS_BACK)
+    registry = load_plugins([str(plugin)], REGISTRY, entry_points=False)
+    path = tmp_path / "plugin.stl"
+    path.write_text('rule BACK "a plugin inside an ego-free quantifier" (test):\n'
+                    '    G(forall x: left_of(x, ego) -> exists y: in_same_lane(x, y) & in_front_of(x, y) & faster_than_before(x, y))\n')
+    rules = load_rules(path, registry=registry)
+    scenario = recording(7)[0]
+    assert not SharedQuantifiers(scenario, rules, [rules.rules["BACK"].body], 0.04, rules.param_values(), True)
+    alone, shared = both(scenario, rules, ["BACK"], monkeypatch)
+    for a, b in zip(alone, shared):
+        np.testing.assert_array_equal(a.trace, b.trace, err_msg=f"ego {a.ego}")
+    assert any(v.verdict == "violated" for v in alone) and any(v.verdict == "satisfied" for v in alone)
