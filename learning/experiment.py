@@ -480,7 +480,8 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     summary = summarise(baselines, runs, held)
     stages_s = sum(sum(r["wall_s"].values()) for r in runs.values()) + \
         sum(f.result()["wall_s"] for f in base.values())
-    if kept and (out / TIMINGS).exists():
+    stored = kept and (out / TIMINGS).exists()  # a rerun of a finished run: its own times stand
+    if stored:
         timings = _timings(json.loads((out / TIMINGS).read_text()))
     elif any(found):  # resumed: the earlier runs' wall times are unknown, the stages' own are not
         timings = {"seconds": {"cases_s": cases_s, "stages_in_one_process_s": stages_s},
@@ -488,7 +489,7 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     else:
         timings = {"seconds": {"cases_s": cases_s, "seeds_and_baselines_s": computed_s},
                    "total_s": cases_s + computed_s, "resumed": False}
-    if not (kept and (out / TIMINGS).exists()):
+    if not stored:
         write_text(out / TIMINGS, json.dumps(timings) + "\n")
     results = {"config": config.to_json(), "cases": _case_table(all_cases), "shipped_seed": shipped,
                "summary": summary, "targets": targets(summary, total_s=timings["total_s"],

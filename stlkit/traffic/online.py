@@ -9,16 +9,16 @@ judged frame by frame as a whole, as `check` judges it.
 State. The monitor keeps the last K frames, K = past reach + future reach + 1 of the rule that
 looks furthest, in ring buffers with one row per vehicle slot; a vehicle keeps its slot while it
 is seen within the last K frames before the newest, and a slot is reused only once its occupant
-has left the whole window, so no window mixes two vehicles. Each frame evaluates every rule with the offline
-evaluator on its own window (its own K), so the cost of a frame is O(K · vehicles) whatever the
+has left the whole window, so no window mixes two vehicles. Each frame evaluates every rule with
+the offline evaluator on its own window (its own K), so the cost of a frame is O(K · vehicles) whatever the
 length of the history, and the values are those of `check` on the same trace: the window holds
 every sample the value depends on. The robustness of the rule so far, the minimum of everything
 reported (unbounded `G`), is O(1) state, and so is an unbounded `O`, `H` or `S` inside a body
 (`stlkit.lang.running`): its running max, min or since-recurrence, to which each frame adds its
 operands' values at that frame; such a rule's trace holds every slot, so that the running
-values keep their vehicles, and one slot that never holds a vehicle, whose running values are
-those of a vehicle not seen yet, from which a new vehicle's start (a vehicle unseen for longer than the window comes back as a new
-one, with fresh running values). Other unbounded windows inside a body (`F`, `G`, `U` without bound,
+values keep their vehicles. One slot never holds a vehicle: its running values are those of a
+vehicle not seen yet, and a new vehicle starts from them (a vehicle unseen for longer than the
+window comes back as a new one). Other unbounded windows inside a body (`F`, `G`, `U` without bound,
 and `O`, `H` or `S` of an operand that looks into the future) would need the whole future and
 are refused.
 """
