@@ -12,23 +12,32 @@ into the past (future reach 0, as every built-in rule's): a sample's value then 
 later sample, so the padding after an ego's end changes none of its values, and a vehicle
 absent throughout is the identity of every quantifier. A body that looks ahead would see the
 padding where the ego's own trace ends; such rules are judged ego by ego (`batchable`).
+
+A row of the vehicle axis holds one vehicle after another (`Rows`): an ego sees every vehicle
+present with it at some frame, some 30 to 60 in a highD recording, but only a few at once. Two
+vehicles share a row when the later one enters more samples after the earlier one has left than
+any quantifier's body looks into the past, so that no value of one reads a sample of the other,
+and the vehicle axis is as long as the most vehicles around at once rather than all of them.
 """
 
 from __future__ import annotations
 
+import heapq
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from stlkit.lang import syntax as s
-from stlkit.lang.horizon import future_reach
+from stlkit.lang.horizon import future_reach, past_reach
 from stlkit.lang.program import RuleSet
 from stlkit.lang.registry import Trace
 from stlkit.traffic.predicates import REGISTRY
 from stlkit.traffic.traces import first_row, rotated_boxes, window_signals
 from stlkit.traffic.world import Scenario, Traffic
 
-__all__ = ["BUDGET", "batchable", "vehicle_axes", "BatchCut", "EgoBatch", "batches", "ego_batch"]
+__all__ = ["BUDGET", "batchable", "vehicle_axes", "quantified_reach", "Rows", "BatchCut", "EgoBatch", "batches",
+           "ego_batch"]
 
 #: Elements of one (E, N, T) array of a batch: about 1.6 MB of float64. Larger batches save no more
 #: calls than they cost in memory traffic; a single ego larger than this is a batch of its own.
@@ -96,16 +105,95 @@ def vehicle_axes(bodies: list[s.Formula], rules: RuleSet, shared: frozenset = fr
     return max((walk(b, frozenset()) for b in bodies), default=0)
 
 
+def quantified_reach(bodies: list[s.Formula], rules: RuleSet, dt: float, params=None) -> float:
+    """How many samples before t any quantifier's body (defs followed) reads at t: the samples a
+    row must stay empty between two vehicles (`Rows`); math.inf where a body's past is unbounded."""
+    names = rules.names(rules.registry, params)
+    reach, seen = 0.0, set()
+
+    def walk(node) -> None:
+        nonlocal reach
+        if isinstance(node, (s.Forall, s.Exists)):
+            reach = max(reach, past_reach(node.body, dt, names))
+        if isinstance(node, s.Call) and node.name in rules.defs and node.name not in seen:
+            seen.add(node.name)
+            walk(rules.defs[node.name].body)
+        for k in ("child", "left", "right", "body"):
+            if isinstance(getattr(node, k, None), s.Formula):
+                walk(getattr(node, k))
+
+    for b in bodies:
+        walk(b)
+    return reach
+
+
+class Rows:
+    """A row of the vehicle axis for each vehicle of a traffic, shared over time: two vehicles share
+    one when the later enters more than `reach` samples after the earlier has left (tracks as
+    intervals start .. end - 1). An unbounded reach gives every vehicle a row of its own.
+
+    The rows are coloured greedily in the order of the vehicles' entry, which uses as few rows as
+    the most vehicles whose tracks, each lengthened by `reach`, overlap at once."""
+
+    def __init__(self, tr: Traffic, reach: float = math.inf) -> None:
+        self.tr = tr
+        K = tr.num_vehicles
+        if math.isinf(reach):
+            self.of = np.arange(K)  # (K,) the row of each vehicle
+        else:
+            self.of = np.empty(K, dtype=np.int64)
+            free: list[tuple[int, int]] = []  # (the sample from which a row is free, the row), a heap
+            start, end, used = tr.start.tolist(), tr.end.tolist(), 0
+            for k in np.argsort(tr.start, kind="stable").tolist():  # a loop over vehicles, once per recording
+                if free and free[0][0] <= start[k]:
+                    row = heapq.heappop(free)[1]
+                else:
+                    row, used = used, used + 1
+                self.of[k] = row
+                heapq.heappush(free, (end[k] + int(reach), row))
+        self.count = int(self.of.max()) + 1 if K else 0
+
+    def around(self, egos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """The vehicles each ego's trace holds (those present with it at some frame, itself left
+        out) and their slots: (ego (p,), vehicle k (p,), slot (p,), N). An ego's slots are the
+        rows its vehicles take, in row order, numbered from 0."""
+        tr = self.tr
+        t0, t1 = tr.start[egos][:, None], tr.end[egos][:, None]
+        overlap = (tr.start[None] < t1) & (tr.end[None] > t0)  # (E, K)
+        overlap[np.arange(len(egos)), egos] = False
+        ego, k = np.nonzero(overlap)
+        used = np.zeros((len(egos), self.count), dtype=bool)  # (E, rows)
+        used[ego, self.of[k]] = True
+        slot = (np.cumsum(used, axis=1) - 1)[ego, self.of[k]]
+        return ego, k, slot, int(used.sum(axis=1).max(initial=0))
+
+    def slots(self, egos: np.ndarray, chunk: int = 1024) -> np.ndarray:
+        """(E,) how many slots each ego's trace takes, in chunks of egos so that the (E, K)
+        comparisons stay small in a long recording."""
+        tr = self.tr
+        out = np.zeros(len(egos), dtype=np.int64)
+        for i in range(0, len(egos), chunk):  # a loop over chunks of egos
+            part = egos[i:i + chunk]
+            overlap = (tr.start[None] < tr.end[part][:, None]) & (tr.end[None] > tr.start[part][:, None])
+            overlap[np.arange(len(part)), part] = False
+            used = np.zeros((len(part), self.count), dtype=bool)
+            e, k = np.nonzero(overlap)
+            used[e, self.of[k]] = True
+            out[i:i + chunk] = used.sum(axis=1)
+        return out
+
+
 @dataclass(frozen=True)
 class BatchCut:
     """Where the rows of each ego's vehicles land in dense (E, N, T) arrays, each ego's columns
-    counted from its own first frame (the batch version of `stlkit.traffic.world.Cut`)."""
+    counted from its own first frame (the batch version of `stlkit.traffic.world.Cut`). A slot
+    may hold one vehicle after another (`Rows`)."""
 
-    vehicles: np.ndarray  # (E, N) vehicle index k in each slot, -1 where the slot is padding
     ego: np.ndarray  # (r,) batch row of each row taken
     slot: np.ndarray  # (r,) vehicle slot of each row taken
     col: np.ndarray  # (r,) column (sample after the ego's first) of each row taken
     rows: np.ndarray  # (r,) the rows taken
+    vehicle: np.ndarray  # (r,) the vehicle index k of each row taken
     present: np.ndarray  # (E, N, T) bool
     flat: np.ndarray  # (r,) flat index of each row taken in the (E, N, T) arrays
 
@@ -121,10 +209,9 @@ class BatchCut:
         return a.reshape(self.present.shape)
 
     def per_vehicle(self, values: np.ndarray) -> np.ndarray:
-        """(K,) values per vehicle of the traffic -> (E, N, 1), NaN in padding slots."""
-        values = np.asarray(values, dtype=float)
-        out = np.where(self.vehicles >= 0, values[np.maximum(self.vehicles, 0)], np.nan)
-        return out[..., None]
+        """(K,) values per vehicle of the traffic -> (E, N, T), NaN where no vehicle is present
+        (a slot holds different vehicles over time)."""
+        return self.spread(np.asarray(values, dtype=float)[self.vehicle])
 
 
 @dataclass(frozen=True)
@@ -137,45 +224,31 @@ class EgoBatch:
     length: np.ndarray  # (E,) samples of each ego; its values are columns 0 .. length - 1
 
 
-def _cut(tr: Traffic, egos: np.ndarray, vehicles: np.ndarray, T: int) -> BatchCut:
-    """The rows of `vehicles` (E, N) (-1: padding) within each ego's own samples, columns from
-    its first sample."""
-    E, N = vehicles.shape
-    t0 = tr.start[egos][:, None]  # (E, 1)
-    t1 = tr.end[egos][:, None]
-    ks = np.maximum(vehicles, 0)
-    real = vehicles >= 0
-    lo = np.where(real, np.clip(tr.start[ks], t0, t1), 0)  # (E, N) first sample inside the ego's span
-    hi = np.where(real, np.clip(tr.end[ks], t0, t1), 0)
-    pair, sample, rows = tr.rows_between(ks.ravel(), lo.ravel(), hi.ravel())  # pair: flat (ego, slot)
-    ego, slot = np.divmod(pair, N)
-    col = sample - t0[ego, 0]
-    flat = (ego * N + slot) * T + col
-    present = np.zeros(E * N * T, dtype=bool)
+def _cut(tr: Traffic, egos: np.ndarray, ego: np.ndarray, ks: np.ndarray, slot: np.ndarray, N: int,
+         T: int) -> BatchCut:
+    """The rows of vehicles ks (p,), each in its slot (p,) beside batch row ego (p,), within that
+    ego's own samples, columns from its first sample."""
+    t0, t1 = tr.start[egos][ego], tr.end[egos][ego]  # (p,) each pair's ego span
+    lo, hi = np.clip(tr.start[ks], t0, t1), np.clip(tr.end[ks], t0, t1)  # (p,) the vehicle within it
+    pair, sample, rows = tr.rows_between(ks, lo, hi)
+    e, col = ego[pair], sample - t0[pair]
+    flat = (e * N + slot[pair]) * T + col
+    present = np.zeros(len(egos) * N * T, dtype=bool)
     present[flat] = True
-    return BatchCut(vehicles, ego, slot, col, rows, present.reshape(E, N, T), flat)
+    return BatchCut(e, slot[pair], col, rows, ks[pair], present.reshape(len(egos), N, T), flat)
 
 
-def _around(tr: Traffic, egos: np.ndarray) -> np.ndarray:
-    """(E, N) the vehicles each ego's trace holds (those present with it at some frame, itself
-    left out), in index order, -1 padding."""
-    t0, t1 = tr.start[egos][:, None], tr.end[egos][:, None]
-    overlap = (tr.start[None] < t1) & (tr.end[None] > t0)  # (E, K)
-    overlap[np.arange(len(egos)), egos] = False
-    N = int(overlap.sum(axis=1).max(initial=0))
-    order = np.argsort(~overlap, axis=1, kind="stable")[:, :N]  # each ego's vehicles first, in index order
-    return np.where(np.take_along_axis(overlap, order, axis=1), order, -1)
-
-
-def ego_batch(scenario: Scenario, egos: np.ndarray, shared=None) -> EgoBatch:
-    """The batched trace of some egos (vehicle indices) of a scenario; `shared` as for `ego_trace`."""
+def ego_batch(scenario: Scenario, egos: np.ndarray, shared=None, rows: Rows | None = None) -> EgoBatch:
+    """The batched trace of some egos (vehicle indices) of a scenario; `shared` as for `ego_trace`;
+    `rows`: which vehicles share a slot (by default none)."""
     tr = scenario.traffic
     egos = np.asarray(egos, dtype=np.int64)
     length = tr.count[egos]
     T = int(length.max(initial=0))
     rotated = rotated_boxes(scenario)
-    around = _cut(tr, egos, _around(tr, egos), T)
-    own = _cut(tr, egos, egos[:, None], T)  # (E, 1, T): each ego itself
+    around = _cut(tr, egos, *(rows or Rows(tr)).around(egos), T)
+    E = np.arange(len(egos))
+    own = _cut(tr, egos, E, egos, np.zeros(len(egos), dtype=np.int64), 1, T)  # (E, 1, T): each ego itself
     ego = first_row(window_signals(tr, own, rotated))
     tables = None
     if shared:
@@ -184,17 +257,15 @@ def ego_batch(scenario: Scenario, egos: np.ndarray, shared=None) -> EgoBatch:
     return EgoBatch(trace, egos, tr.start[egos], length)
 
 
-def batches(tr: Traffic, egos: np.ndarray, axes: int = 1, budget: int = BUDGET) -> list[np.ndarray]:
+def batches(tr: Traffic, egos: np.ndarray, axes: int = 1, budget: int = BUDGET,
+            rows: Rows | None = None) -> list[np.ndarray]:
     """The egos (vehicle indices) in batches of similar length whose largest arrays, E · N^axes · T
-    elements, stay within `budget`; every ego in exactly one batch."""
+    elements, stay within `budget`; every ego in exactly one batch. `rows` as for `ego_batch`."""
     egos = np.asarray(egos, dtype=np.int64)
     if not len(egos):
         return []
-    t0, t1 = tr.start[egos], tr.end[egos]
-    starts, ends = np.sort(tr.start), np.sort(tr.end)
-    # vehicles present with each ego at some frame: begun before its end, not ended before its start
-    around = np.searchsorted(starts, t1, side="left") - np.searchsorted(ends, t0, side="right") - 1
-    length = t1 - t0
+    around = (rows or Rows(tr)).slots(egos)  # (E,) slots of each ego's trace
+    length = tr.end[egos] - tr.start[egos]
     order = np.argsort(length, kind="stable")
     out, batch, n_max, t_max = [], [], 0, 0
     for i in order:  # a loop over egos to cut the batches, a few operations each

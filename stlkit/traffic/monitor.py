@@ -29,7 +29,7 @@ from stlkit.lang import syntax as s
 from stlkit.lang.compile import OBSERVED, SATISFIED, VIOLATED, compile_open
 from stlkit.lang.program import RuleSet, judged_body
 from stlkit.lang.semantics import suggest
-from stlkit.traffic.ego_batches import batchable, batches, ego_batch, vehicle_axes
+from stlkit.traffic.ego_batches import Rows, batchable, batches, ego_batch, quantified_reach, vehicle_axes
 from stlkit.traffic.recordings import frame0
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.shared import SharedQuantifiers
@@ -253,8 +253,9 @@ def check(scenario: Scenario, rules: RuleSet | None = None, ego: Iterable[int] |
     # judgement equals the verdict's and nothing is inconclusive.
     by_ego: dict[int, list[Verdict]] = {}
     axes = vehicle_axes(bodies, rules, frozenset(shared.tables))
-    for batch in batches(tr, indices, axes):  # a loop over batches of egos
-        eb = ego_batch(scenario, batch, shared)
+    rows = Rows(tr, quantified_reach(bodies, rules, tr.dt, params))  # a slot holds one vehicle after another
+    for batch in batches(tr, indices, axes, rows=rows):  # a loop over batches of egos
+        eb = ego_batch(scenario, batch, shared, rows)
         values = {rule.name: _judged(rule, rule.evaluate(eb.trace)) for rule in compiled}  # (E, T) each
         for i, k in enumerate(batch):  # per ego only the verdict's few reductions
             n, t0 = int(eb.length[i]), int(eb.t0[i])

@@ -62,7 +62,7 @@ def test_batches_give_every_ego_its_own_verdicts(rules, monkeypatch, seed, budge
     scenario = recording(seed)[direction]
     names = ["R_G1", "R_I2", "R_I6", "CLOSE", "SLOW"]
     monkeypatch.setattr(ego_batches, "BUDGET", budget)
-    monkeypatch.setattr(monitor, "batches", lambda tr, egos, axes: batches(tr, egos, axes, budget))
+    monkeypatch.setattr(monitor, "batches", lambda tr, egos, axes, rows: batches(tr, egos, axes, budget, rows))
     batched = monitor.check(scenario, rules, rule_names=names, explain=True)
     alone = one_by_one(monkeypatch, scenario, rules, rule_names=names, explain=True)
     assert_same(batched, alone)
@@ -157,3 +157,61 @@ def test_each_ego_of_a_batch_holds_the_vehicles_of_its_own_trace():
         for name in ("x", "vx", "hx", "length"):
             np.testing.assert_array_equal(eb.trace.others[name][i, :N, :n], et.trace.others[name])
             np.testing.assert_array_equal(eb.trace.signals[name][i, :n], et.trace.signals[name])
+
+
+# --- a slot holds one vehicle after another -----------------------------------------------------
+
+def _one_after_another(gaps: list[int], length: int = 6, dt: float = 0.2):
+    """An ego present throughout and vehicles ahead of it in its lane, each present for `length`
+    samples, the next one entering gaps[i] samples after the previous one's last; each at its own
+    speed, so that a value reading a sample of the vehicle before would differ."""
+    from stlkit.traffic.strategies import scenario_of
+
+    T = 1 + len(gaps) * length + sum(gaps) + 2
+    t = np.arange(T)
+    vehicles = {1: {"x": 20.0 * t * dt, "y": 1.75, "vx": 20.0}}
+    first = 1
+    for i, gap in enumerate(gaps):
+        present = (t >= first) & (t < first + length)
+        speed = 14.0 + 3.0 * i
+        vehicles[i + 2] = {"x": 30.0 + speed * t * dt, "y": 1.75, "vx": speed, "present": present}
+        first += length + gap
+    return scenario_of(vehicles, dt)
+
+
+def test_two_vehicles_share_a_row_once_the_later_enters_reach_samples_after_the_earlier_left():
+    tr = _one_after_another([3, 5, 0]).traffic  # the ego (index 0) throughout; 3, then 5 samples between
+    assert ego_batches.Rows(tr, 3.0).of.tolist() == [0, 1, 1, 1]  # a gap of exactly the reach: shared
+    assert ego_batches.Rows(tr, 4.0).of.tolist() == [0, 1, 2, 1]
+    assert ego_batches.Rows(tr, 15.0).of.tolist() == [0, 1, 2, 3]  # the third enters 14 after the first left
+    assert ego_batches.Rows(tr, 14.0).of.tolist() == [0, 1, 2, 1]
+    assert ego_batches.Rows(tr).of.tolist() == [0, 1, 2, 3]  # unbounded: a row each
+
+
+@pytest.fixture(scope="module")
+def ahead(tmp_path_factory):
+    """Rules with a past window of 1 to 4 samples (0.2 s each) over each vehicle ahead, one with a
+    previous sample around it: AHEAD_<samples>_<0 or 1>."""
+    text = ""
+    for window in range(1, 5):
+        for previous in (0, 1):
+            w = f"{window * 0.2:.1f} s"
+            inner = f"H[0, {w}](x.vx > 16 m/s) | O[0, {w}](x.vx < 18 m/s)"
+            text += (f'rule AHEAD_{window}_{previous} "a past window over each vehicle ahead" (test):\n'
+                     f'    G(forall x: in_front_of(ego, x) -> {f"P({inner})" if previous else inner})\n')
+    path = tmp_path_factory.mktemp("ahead") / "ahead.stl"
+    path.write_text(text)
+    return load_rules(path)
+
+
+@settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(gaps=st.lists(st.integers(0, 6), min_size=2, max_size=5), window=st.integers(1, 4),
+       previous=st.integers(0, 1))
+def test_vehicles_in_one_row_never_see_each_other(ahead, monkeypatch, gaps, window, previous):
+    """Whatever the gaps between the vehicles, around the reach of a past window and of a previous
+    sample, batched egos get the values they get checked one by one."""
+    scenario = _one_after_another(gaps)
+    monkeypatch.setattr(monitor, "SHARE_FROM", 1)  # batches even for these few egos
+    names = [f"AHEAD_{window}_{previous}"]
+    batched = monitor.check(scenario, ahead, rule_names=names)
+    assert_same(batched, one_by_one(monkeypatch, scenario, ahead, rule_names=names))
