@@ -256,17 +256,15 @@ def check(scenario: Scenario, rules: RuleSet | None = None, ego: Iterable[int] |
     rows = Rows(tr, quantified_reach(bodies, rules, tr.dt, params))  # a slot holds one vehicle after another
     for batch in batches(tr, indices, axes, rows=rows):  # a loop over batches of egos
         eb = ego_batch(scenario, batch, shared, rows)
-        values = {rule.name: _judged(rule, rule.evaluate(eb.trace)) for rule in compiled}  # (E, T) each
-        for i, k in enumerate(batch):  # per ego only the verdict's few reductions
-            n, t0 = int(eb.length[i]), int(eb.t0[i])
-            frames = first_frame + t0 + np.arange(n)
-            mine = by_ego[int(k)] = []
-            alone = functools.cache(lambda k=int(k): ego_trace(scenario, k, shared))  # for explanations only
-            for rule in compiled:
-                v = _judge(rule, values[rule.name][i, :n], None, int(tr.ids[k]), t0, frames, tr.dt)
-                if explain:
+        frames = first_frame + eb.t0[:, None] + np.arange(eb.trace.present.shape[-1])  # (E, T)
+        judged = [_judge_all(rule, _judged(rule, rule.evaluate(eb.trace)), eb.length, tr.ids[batch], eb.t0, frames,
+                             tr.dt) for rule in compiled]  # per rule, a verdict per ego
+        for i, k in enumerate(batch):  # per ego only its verdicts' explanations
+            mine = by_ego[int(k)] = [verdicts[i] for verdicts in judged]
+            if explain:
+                alone = functools.cache(lambda k=int(k): ego_trace(scenario, k, shared))
+                for rule, v in zip(compiled, mine):
                     _explain_broken(v, rule, alone)
-                mine.append(v)
             if progress:
                 progress(1)
     return [v for k in indices for v in by_ego[int(k)]]
@@ -299,19 +297,38 @@ def _judge(rule: CompiledRule, trace: np.ndarray, hopeful: Callable[[], np.ndarr
            frames: np.ndarray, dt: float) -> Verdict:
     """The verdict on a body's values at the ego's frames (T,); `hopeful()` gives them with every
     cut-off obligation met, to tell an inconclusive violation (None: no window is cut off)."""
-    observed = not np.isnan(trace).all()
-    robustness = float(np.nanmin(trace)) if observed else math.nan
-    bad = np.flatnonzero(trace < 0)
-    verdict = SATISFIED_ if not len(bad) else VIOLATED_
-    if len(bad) and hopeful is not None and not (hopeful() < 0).any():
-        verdict = INCONCLUSIVE  # every violation comes from a window cut off by the end of the track
-    t = int(bad[0]) if len(bad) else None
-    worst = int(np.nanargmin(trace)) if observed else None
-    seconds = lambda i: round((t0 + i) * dt, 6)  # noqa: E731
-    return Verdict(ego_id, rule.name, robustness, verdict == SATISFIED_, int(frames[t]) if t is not None else None,
-                   seconds(t) if t is not None else None, frames, trace, verdict=verdict,
-                   worst_frame=int(frames[worst]) if worst is not None else None,
-                   worst_s=seconds(worst) if worst is not None else None)
+    v = _judge_all(rule, trace[None], np.array([len(trace)]), [ego_id], np.array([t0]), frames[None], dt)[0]
+    if v.verdict == VIOLATED_ and hopeful is not None and not (hopeful() < 0).any():
+        v.verdict = INCONCLUSIVE  # every violation comes from a window cut off by the end of the track
+    return v
+
+
+def _judge_all(rule: CompiledRule, values: np.ndarray, length: np.ndarray, ego_ids, t0: np.ndarray,
+               frames: np.ndarray, dt: float) -> list[Verdict]:
+    """The verdicts on a body's values for E egos at once (E, T): ego i's are values[i, :length[i]],
+    at frames[i, :length[i]], from its sample t0[i] on; the rest of a row is padding. Satisfied or
+    violated: an inconclusive one needs the hopeful values (`_judge`)."""
+    E, T = values.shape
+    own = np.where(np.arange(T) < length[:, None], values, np.nan)  # (E, T) the padding unobserved
+    observed = ~np.isnan(own).all(axis=1)
+    lowest = np.nanmin(np.where(observed[:, None], own, np.inf), axis=1)  # (E,)
+    below = own < 0
+    broken = below.any(axis=1)
+    first = below.argmax(axis=1)  # the first violation, where there is one
+    worst = (own == lowest[:, None]).argmax(axis=1)  # the first sample of the minimum
+    out = []
+    for i in range(E):  # per ego only the verdict's object
+        n, start = int(length[i]), int(t0[i])
+        t = int(first[i]) if broken[i] else None
+        w = int(worst[i]) if observed[i] else None
+        seconds = lambda j: round((start + j) * dt, 6)  # noqa: E731
+        f = frames[i, :n]
+        out.append(Verdict(int(ego_ids[i]), rule.name, float(lowest[i]) if observed[i] else math.nan, not broken[i],
+                           int(f[t]) if t is not None else None, seconds(t) if t is not None else None, f,
+                           values[i, :n], verdict=VIOLATED_ if broken[i] else SATISFIED_,
+                           worst_frame=int(f[w]) if w is not None else None,
+                           worst_s=seconds(w) if w is not None else None))
+    return out
 
 
 def default_rule_names(rules: RuleSet) -> list[str]:
