@@ -202,17 +202,20 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
     vm = vm.iloc[m]
     count = np.diff(offsets)  # (N,)
     direction = vm["drivingDirection"].to_numpy()  # (N,)
-    layout = Layout(upper, lower, _section(cols, np.repeat(direction, count)))
+    row_direction = np.repeat(direction, count)  # (R,)
+    layout = Layout(upper, lower, _section(cols, row_direction))
     present = [d for d in (1, 2) if (direction == d).any()]
     speed = None if meta["speedLimit"] <= 0 else float(meta["speedLimit"])  # highD writes -1 for none; 0 is none too
+    by_direction = _split(cols, row_direction, present)
+    del cols
     scenarios = []
-    for d in present:  # one pass per driving direction
-        vehicles = direction == d  # (N,)
-        c = {k: v[np.repeat(vehicles, count)] for k, v in cols.items()}
-        v = vm[vehicles]
-        tracks = {k: c[k] for k in DERIVED_TRACKS}  # (R,) each, as recorded: rules read them as signals
-        traffic = replace(_traffic(c, v, layout, d, 1.0 / meta["frameRate"]),
-                          columns={k: a.astype(float) for k, a in tracks.items()},
+    for d, c in zip(present, by_direction):  # one pass per driving direction
+        v = vm[direction == d]
+        columns = {k: np.asarray(c[k], dtype=float) for k in DERIVED_TRACKS}  # (R,) each: rules read them as signals
+        # As recorded, for writing back: the whole numbers through their float copy where it holds them exactly.
+        tracks = {k: a if c[k].dtype.kind == "f" or (np.abs(c[k]) < 2.0 ** 53).all() else c[k]
+                  for k, a in columns.items()}
+        traffic = replace(_traffic(c, v, layout, d, 1.0 / meta["frameRate"]), columns=columns,
                           vehicle_columns={k: v[k].to_numpy(dtype=float) for k in META_SIGNALS})
         sx, x_ref, sy, y_ref = layout.refs(d)
         highd = {"upper_markings": list(layout.upper), "lower_markings": list(layout.lower),
@@ -223,6 +226,21 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
                   "recording_meta": dict(meta), "highd": highd}
         scenarios.append(Scenario(layout.road(d, speed), traffic, source))
     return scenarios
+
+
+def _split(cols: dict[str, np.ndarray], row_direction: np.ndarray, present: list[int]) -> list[dict[str, np.ndarray]]:
+    """The columns (R,) of each driving direction present, taken out of `cols` one column at a time,
+    so that a large recording is held about once rather than twice while it is split."""
+    if len(present) == 1:
+        return [dict(cols)]
+    rows = [row_direction == d for d in present]
+    out: list[dict[str, np.ndarray]] = [{} for _ in present]
+    for k in list(cols):  # a loop over the file's columns
+        a = cols.pop(k)
+        for part, r in zip(out, rows):
+            part[k] = a[r]
+        del a
+    return out
 
 
 def _traffic(c: Mapping[str, np.ndarray], vm: pd.DataFrame, layout: Layout, direction: int, dt: float) -> Traffic:

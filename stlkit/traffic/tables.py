@@ -45,7 +45,7 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = (),
     _check_header(path, got, list(columns))
     dtype = {c: (str if kind == "text" else np.float64) for c, kind in columns.items()}
     try:
-        df = pd.read_csv(path, dtype=dtype, skip_blank_lines=False, encoding="utf-8-sig", **_EXACT)
+        df = _read_csv(path, dtype)
     except pd.errors.ParserError as err:
         found = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", str(err))
         raise DataError(f"row {found[2]}: expected {found[1]} fields, found {found[3]}" if found else str(err),
@@ -77,13 +77,57 @@ def read_table(path: Path, columns: Mapping[str, str], keys: Sequence[str] = (),
             bad = ~np.isfinite(a) | ((a != np.round(a)) if kind == "int" else False)
             checks.append((c, bad, _raw_problem(path, c, kind)))
     require(path, df, keys, checks)
-    out = df.astype({c: np.int64 for c, kind in columns.items() if kind == "int"})
+    del checks
     for c, kind in columns.items():
-        if kind == "int":  # a float64 holds whole numbers exactly only up to 2^53: read larger ones again
-            large = np.flatnonzero(np.abs(df[c].to_numpy()) >= 2.0 ** 53)
-            if len(large):
-                out[c] = _exact_ints(path, df, keys, c, large, out[c].to_numpy())
-    return out
+        if kind == "int":  # one column at a time, so that the table is not held twice
+            a = df[c].to_numpy()
+            large = np.flatnonzero(np.abs(a) >= 2.0 ** 53)
+            ints = a.astype(np.int64)
+            if len(large):  # a float64 holds whole numbers exactly only up to 2^53: read larger ones again
+                ints = _exact_ints(path, df, keys, c, large, ints)
+            del a
+            df[c] = ints
+    return df
+
+
+#: Rows parsed at a time: the parser's buffers stay small next to the table.
+CHUNK = 1 << 16
+
+
+def _read_csv(path: Path, dtype: Mapping[str, type]) -> pd.DataFrame:
+    """The whole file as `pd.read_csv` reads it, parsed CHUNK rows at a time into columns allocated
+    once for the file's number of lines, so that a large file is held about once: parsed whole, its
+    tokens lie beside the table, and joining chunks would copy the table again."""
+    size = _lines(path)  # at least the number of data rows, unless lines end in a bare carriage return
+    numbers = {c: np.empty(size, dtype=t) for c, t in dtype.items() if t is not str}
+    texts: dict[str, list[pd.Series]] = {c: [] for c, t in dtype.items() if t is str}
+    n = 0
+    with pd.read_csv(path, dtype=dtype, skip_blank_lines=False, encoding="utf-8-sig", chunksize=CHUNK,
+                     **_EXACT) as chunks:
+        for chunk in chunks:  # a loop over chunks of rows
+            m = len(chunk)
+            if n + m > size:  # more rows than lines counted: grow
+                size = 2 * (n + m)
+                numbers = {c: np.concatenate([a[:n], np.empty(size - n, dtype=a.dtype)]) for c, a in numbers.items()}
+            for c in chunk.columns:
+                if c in texts:
+                    texts[c].append(chunk[c])
+                else:
+                    numbers[c][n:n + m] = chunk[c].to_numpy()
+            n += m
+    columns = {c: numbers[c][:n] if c in numbers else
+               (pd.concat(texts[c], ignore_index=True) if texts[c] else pd.Series([], dtype=str)) for c in dtype}
+    return pd.DataFrame(columns, copy=False)
+
+
+def _lines(path: Path) -> int:
+    """The number of lines after the header (a last one without a line break counted)."""
+    count, last = 0, b"\n"
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):  # a loop over blocks of the file
+            count += block.count(b"\n")
+            last = block[-1:]
+    return max(count - 1 + (last != b"\n"), 0)
 
 
 def _exact_ints(path: Path, df: pd.DataFrame, keys: Sequence[str], column: str, rows: np.ndarray,
