@@ -18,7 +18,7 @@ from __future__ import annotations
 import ctypes
 import functools
 
-__all__ = ["keep_large_arrays_on_heap", "MMAP_THRESHOLD", "TRIM_THRESHOLD"]
+__all__ = ["keep_large_arrays_on_heap", "release_free_memory", "MMAP_THRESHOLD", "TRIM_THRESHOLD"]
 
 #: [bytes] blocks up to this size come from the heap, not from a mapping of their own
 MMAP_THRESHOLD = 32 << 20
@@ -36,3 +36,17 @@ def keep_large_arrays_on_heap() -> bool:
     except (OSError, AttributeError):
         return False
     return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+
+
+def release_free_memory() -> bool:
+    """Give the heap's free memory back to the system (glibc's malloc_trim); False where the C
+    library is not glibc.
+
+    After a large file is read, much of the heap is free but lies between arrays still in use, and
+    glibc returns only the free top of the heap by itself: reading a 17-minute highD recording left
+    about 150 MiB free but resident, on top of the 170 MiB of arrays read.
+    """
+    try:
+        return bool(ctypes.CDLL("libc.so.6").malloc_trim(0))
+    except (OSError, AttributeError):
+        return False

@@ -37,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 from stlkit.errors import DataError
+from stlkit.lang.allocator import release_free_memory
 from stlkit.traffic.files import replacing
 from stlkit.traffic.tables import read_table, require, vehicle_rows
 from stlkit.traffic.world import CHANNELS, Road, Scenario, Traffic, rotated_extents
@@ -225,6 +226,8 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
         source = {"format": "highd", "direction": d, "recording_id": meta["id"], "tracks_path": str(paths.tracks),
                   "recording_meta": dict(meta), "highd": highd}
         scenarios.append(Scenario(layout.road(d, speed), traffic, source))
+    del by_direction, c
+    release_free_memory()  # what parsing and splitting freed between the arrays kept
     return scenarios
 
 
