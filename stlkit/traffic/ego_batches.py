@@ -14,7 +14,8 @@ absent throughout is the identity of every quantifier. A body that looks ahead w
 padding where the ego's own trace ends; such rules are judged ego by ego (`batchable`).
 
 A row of the vehicle axis holds one vehicle after another (`Rows`): an ego sees every vehicle
-present with it at some frame, some 30 to 60 in a highD recording, but only a few at once. Two
+present with it at some frame (in generated 17-minute recordings 13 on average in typical traffic,
+35 in dense traffic), but fewer at once. Two
 vehicles share a row when the later one enters more samples after the earlier one has left than
 any quantifier's body looks into the past, so that no value of one reads a sample of the other,
 and the vehicle axis is as long as the most vehicles around at once rather than all of them.

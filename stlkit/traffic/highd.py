@@ -210,7 +210,8 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
     by_direction = _split(cols, row_direction, present)
     del cols
     scenarios = []
-    for d, c in zip(present, by_direction):  # one pass per driving direction
+    for d in present:  # one pass per driving direction; its columns let go once it is built
+        c = by_direction.pop(0)
         v = vm[direction == d]
         columns = {k: np.asarray(c[k], dtype=float) for k in DERIVED_TRACKS}  # (R,) each: rules read them as signals
         # As recorded, for writing back: the whole numbers through their float copy where it holds them exactly.
@@ -226,7 +227,7 @@ def read_recording(tracks_path: str | Path) -> list[Scenario]:
         source = {"format": "highd", "direction": d, "recording_id": meta["id"], "tracks_path": str(paths.tracks),
                   "recording_meta": dict(meta), "highd": highd}
         scenarios.append(Scenario(layout.road(d, speed), traffic, source))
-    del by_direction, c
+        del c
     release_free_memory()  # what parsing and splitting freed between the arrays kept
     return scenarios
 
