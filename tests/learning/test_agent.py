@@ -14,7 +14,8 @@ from stlkit.learning.train import executed_states
 from stlkit.planner.lattice import PlannerConfig, sample
 from stlkit.planner.plan import baseline
 from stlkit.planner.sim import EnvConfig, ReplayEnv
-from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig
+from tests.recordings import generated
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +26,7 @@ def critic():
 
 @pytest.fixture(scope="module")
 def env():
-    traffic = generate_recording(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)
+    traffic = generated(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)
     env = ReplayEnv(traffic, baseline(), EnvConfig(time_limit=15.0))
     env.reset(seed=2)
     for _ in range(4):  # some history, and traffic around the ego

@@ -209,9 +209,10 @@ def test_a_window_is_built_from_its_seed_alone_with_the_sign_ahead():
 @pytest.mark.slow  # end to end
 def test_windows_of_recordings_hold_out_the_last_fifth_of_their_time():
     from stlkit.learning.experiment_set import from_recordings
-    from stlkit.traffic.generator import GeneratorConfig, generate_recording
+    from stlkit.traffic.generator import GeneratorConfig
+    from tests.recordings import generated
 
-    recordings = generate_recording(GeneratorConfig(duration=240.0, lanes=2, seed=4))
+    recordings = generated(GeneratorConfig(duration=240.0, lanes=2, seed=4))
     sset = from_recordings(recordings, count=6, seed=0)
     assert [w.kind for w in sset.windows] == ["highd"] * 6
     T = round(recordings[0].traffic.num_samples * recordings[0].traffic.dt / 0.1)  # samples at 0.1 s

@@ -12,8 +12,9 @@ from stlkit.cli import main as stlkit
 from stlkit.errors import DataError, UsageError
 from stlkit.learning.agent import load_critic_cost
 from stlkit.learning.train import METRICS, Args, read_metrics, train
-from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.highd import write_recording
+from tests.recordings import generated
 
 # Small runs: rollouts of 32 steps (six or seven planning cycles), two epochs.
 SMALL = dict(rule="R_I6", rollout=32, epochs=2, checkpoint_every=2, seed=3)
@@ -22,7 +23,7 @@ SMALL = dict(rule="R_I6", rollout=32, epochs=2, checkpoint_every=2, seed=3)
 @pytest.fixture(scope="module")
 def traffic():
     """A minute of dense generated traffic, both directions."""
-    return generate_recording(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)
+    return generated(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)
 
 
 def metrics(run):
@@ -145,7 +146,7 @@ def test_a_toy_value_that_the_state_explains_is_learnt_quickly(tmp_path):
     # Paid 1 per 10 m of advance and undiscounted, the return is the distance still to go to the
     # goal / 10 m, which the critic reads off the goal-distance feature. Light traffic, so that no
     # collision cuts an episode short of its goal.
-    light = generate_recording(GeneratorConfig(duration=60.0, seed=5, density=8.0), 1)
+    light = generated(GeneratorConfig(duration=60.0, seed=5, density=8.0), 1)
 
     def advance(info, goal_x):
         return np.asarray(info["ego"]["vx"]) * 0.1 / 10.0
@@ -243,7 +244,7 @@ def test_bad_options_are_usage_errors(tmp_path):
 @pytest.mark.slow  # end to end
 def test_the_command_trains_on_a_folder_of_recordings(tmp_path, capsys):
     (tmp_path / "data").mkdir()
-    write_recording(generate_recording(GeneratorConfig(duration=50.0, seed=2, density=15.0), 1),
+    write_recording(generated(GeneratorConfig(duration=50.0, seed=2, density=15.0), 1),
                     tmp_path / "data" / "01_tracks.csv")
     out = tmp_path / "run"
     assert stlkit(["train", "--rule", "R_G1", "--steps", "32", "--rollout", "32", "--epochs", "1",

@@ -12,14 +12,15 @@ from stlkit.planner.plan import Planner, baseline
 from stlkit.planner.rules_cost import RuleCost
 from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
 from stlkit.planner.truck_and_sign import truck_and_sign
-from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.rulebook import compare
+from tests.recordings import generated
 
 
 @pytest.fixture(scope="module")
 def traffic():
     """A minute of dense generated traffic with slow trucks, both directions."""
-    return generate_recording(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)
+    return generated(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)
 
 
 @pytest.fixture(scope="module")

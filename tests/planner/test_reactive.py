@@ -9,9 +9,10 @@ from stlkit.planner.plan import baseline
 from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
 from stlkit.planner.truck_and_sign import truck_and_sign
 from stlkit.testing import scenario_of
-from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.training import EgoStart, TrainingScenario
 from stlkit.traffic.world import EGO_LENGTH, EGO_WIDTH
+from tests.recordings import generated
 
 DT = 0.1
 
@@ -98,7 +99,7 @@ def test_vehicles_entering_later_enter_at_their_recorded_entry_state():
 
 @pytest.fixture(scope="module")
 def traffic():
-    return generate_recording(GeneratorConfig(duration=45.0, seed=5, density=20.0, slow_trucks=0.5), 1)
+    return generated(GeneratorConfig(duration=45.0, seed=5, density=20.0, slow_trucks=0.5), 1)
 
 
 def test_reactive_episodes_repeat_with_the_seed_and_write_a_valid_episode(traffic):

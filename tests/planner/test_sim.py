@@ -10,15 +10,16 @@ from stlkit.planner.lattice import PlannerConfig
 from stlkit.planner.plan import Planner, baseline
 from stlkit.planner.sim import EnvConfig, Observation, ReplayEnv, is_clear, resample, rollout
 from stlkit.planner.truck_and_sign import truck_and_sign
-from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.plaincsv import read_plain, write_plain
 from stlkit.traffic.world import Traffic
+from tests.recordings import generated
 
 
 @pytest.fixture(scope="module")
 def traffic():
     """A minute of dense generated 25 Hz traffic, both directions."""
-    return generate_recording(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)
+    return generated(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)
 
 
 @pytest.fixture(scope="module")

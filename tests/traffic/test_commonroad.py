@@ -19,9 +19,10 @@ from tests.traffic.commonroad_build import LANE, Builder, bent_copy, circle  # n
 @pytest.fixture(scope="module")
 def generated():
     """8 s of generated highD-like traffic, both directions."""
-    from stlkit.traffic.generator import GeneratorConfig, generate_recording
+    from stlkit.traffic.generator import GeneratorConfig
+    from tests.recordings import generated
 
-    return generate_recording(GeneratorConfig(duration=8.0, seed=3, slow_trucks=0.5), 1)
+    return generated(GeneratorConfig(duration=8.0, seed=3, slow_trucks=0.5), 1)
 
 
 def straight_file(tmp_path, dt=0.1):

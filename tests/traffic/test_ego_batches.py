@@ -13,11 +13,12 @@ from stlkit.lang import syntax as s
 from stlkit.lang.parser import parse_formula
 from stlkit.traffic import ego_batches, monitor
 from stlkit.traffic.ego_batches import BUDGET, batchable, batches, ego_batch, vehicle_axes
-from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.rulefiles import builtin_rules_dir, load_rules
 from stlkit.traffic.traces import ego_trace
 from tests.examples import examples
+from tests.recordings import generated
 
 OWN = """
 rule CLOSE "a past window over the others, arithmetic of the input's columns" (test):
@@ -31,7 +32,7 @@ rule SLOW "the ego alone, and a previous sample" (test):
 @functools.lru_cache(maxsize=None)
 def recording(seed: int):
     config = GeneratorConfig(duration=25.0, lanes=3, density=24.0, cut_ins=0.6, seed=seed)
-    return generate_recording(config, 1)
+    return generated(config, 1)
 
 
 @pytest.fixture(scope="module")

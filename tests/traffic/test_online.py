@@ -11,17 +11,18 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from stlkit.errors import UsageError
-from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.monitor import check
 from stlkit.traffic.online import Monitor, frames
 from stlkit.traffic.rulefiles import load_rules
 from tests.examples import examples
+from tests.recordings import generated
 
 
 @functools.lru_cache(maxsize=None)
 def recording(seed: int):
     config = GeneratorConfig(duration=12.0, lanes=3, density=24.0, cut_ins=0.9, congested_left=6.0, seed=seed)
-    return generate_recording(config, 1)[1]
+    return generated(config, 1)[1]
 
 
 def online(scenario, ego_id, rules=None, names=None):
@@ -60,7 +61,7 @@ def test_a_highd_recording_online_uses_its_recorded_boxes(tmp_path):
     """Read back from highD, the rows carry the drone's boxes: the monitor takes them as footprints."""
     from stlkit.traffic.highd import read_recording, write_recording
 
-    write_recording(generate_recording(GeneratorConfig(duration=12.0, seed=4, cut_ins=0.9, density=24.0), 1),
+    write_recording(generated(GeneratorConfig(duration=12.0, seed=4, cut_ins=0.9, density=24.0), 1),
                     tmp_path / "01_tracks.csv")
     sc = read_recording(tmp_path / "01_tracks.csv")[1]
     assert sc.traffic.box is not None

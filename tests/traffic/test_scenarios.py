@@ -11,15 +11,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stlkit.errors import TraceError, UsageError
-from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.training import CLEARANCE, WINDOW, cut, cut_scenario, cut_scenarios, free_start
 from stlkit.traffic.world import CHANNELS, Road, Scenario, Sign, Traffic
 from tests.examples import examples
+from tests.recordings import generated
 
 
 @functools.lru_cache(maxsize=None)
 def recording(density: float) -> Scenario:
-    return generate_recording(GeneratorConfig(duration=60.0, seed=8, density=density))[1]
+    return generated(GeneratorConfig(duration=60.0, seed=8, density=density))[1]
 
 
 def box_distance(x: float, y: float, length: float, width: float, xs, ys, lengths, widths) -> np.ndarray:

@@ -13,10 +13,11 @@ from hypothesis import strategies as st
 from stlkit.lang.parser import parse_formula
 from stlkit.lang.semantics import Names
 from stlkit.traffic import monitor
-from stlkit.traffic.generator import GeneratorConfig, generate_recording
+from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.shared import shareable_quantifiers
 from tests.examples import examples
+from tests.recordings import generated
 
 RULES = """
 param v_slow = 12 m/s
@@ -43,7 +44,7 @@ def rules(tmp_path_factory):
 @functools.lru_cache(maxsize=None)
 def recording(seed: int):
     config = GeneratorConfig(duration=10.0, lanes=3, density=26.0, congested_left=5.0, cut_ins=0.6, seed=seed)
-    return generate_recording(config, 1)
+    return generated(config, 1)
 
 
 def both(scenario, rules, names, monkeypatch, every: int = 3):
