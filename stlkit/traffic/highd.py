@@ -28,7 +28,8 @@ length × width rectangle at its heading.
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Mapping, Sequence
+import re
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -550,12 +551,52 @@ def write_recording(scenarios: Sequence[Scenario], tracks_path: str | Path) -> N
         raise err.located(file=str(paths.tracks)) from None
     paths.tracks.parent.mkdir(parents=True, exist_ok=True)
     for df, path in zip(tables[:3], (paths.tracks, paths.tracks_meta, paths.recording_meta)):
-        out = df.copy()
-        for c, d in tables.decimals.items():
-            if c in out and d != DECIMALS and out[c].dtype.kind == "f":
-                out[c] = np.char.mod(f"%.{d}f", out[c].to_numpy())
-        with replacing(path) as tmp:
-            out.to_csv(tmp, index=False, float_format=f"%.{DECIMALS}f", lineterminator="\n")
+        with replacing(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
+            f.writelines(_csv_text(df, tables.decimals))
+
+
+#: Rows of a table formatted at a time: their cells as Python strings take some 60 bytes each.
+ROWS = 1 << 15
+
+
+def _csv_text(df: pd.DataFrame, decimals: Mapping[str, int]) -> Iterator[str]:
+    """The CSV text of a table as highD writes it, in parts: floats with DECIMALS decimals
+    (`decimals` names the columns that need more), missing values empty, lines ending in "\\n".
+
+    It is the text of `DataFrame.to_csv(index=False, float_format=...)`, built ROWS rows at a
+    time, column by column: pandas formats every float through a Python function of its own,
+    which took 7 of the 8 s of writing a 17-minute recording. A table with a text cell or name
+    that would need quoting (or an empty one) is left to pandas.
+    """
+    names = list(map(str, df.columns))
+    arrays = [df[c].to_numpy() for c in df.columns]
+    texts = [a.tolist() for a in arrays if a.dtype.kind not in "fiub"]
+    if not all(n and not _QUOTED.search(n) for n in names) or \
+            not all(isinstance(v, str) and v and not _QUOTED.search(v) for t in texts for v in t):
+        yield _pandas_text(df, decimals)
+        return
+    forms = [f"%.{decimals.get(c, DECIMALS)}f".__mod__ for c in df.columns]
+    yield ",".join(names) + "\n"
+    for start in range(0, len(df), ROWS):  # a loop over blocks of rows, each formatted column by column
+        columns = []
+        for a, form in zip(arrays, forms):
+            part = a[start:start + ROWS].tolist()
+            if a.dtype.kind == "f":
+                columns.append([form(v) if v == v else "" for v in part])  # v != v: NaN, written empty
+            else:
+                columns.append(list(map(str, part)))
+        yield "".join(line + "\n" for line in map(",".join, zip(*columns)))
+
+
+_QUOTED = re.compile(r'[,"\r\n]')  # a cell with one of these is written quoted
+
+
+def _pandas_text(df: pd.DataFrame, decimals: Mapping[str, int]) -> str:
+    out = df.copy()
+    for c, d in decimals.items():
+        if c in out and d != DECIMALS and out[c].dtype.kind == "f":
+            out[c] = np.char.mod(f"%.{d}f", out[c].to_numpy())
+    return out.to_csv(index=False, float_format=f"%.{DECIMALS}f", lineterminator="\n")
 
 
 def _ordered(scenarios: Sequence[Scenario]) -> list[Scenario]:

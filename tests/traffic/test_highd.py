@@ -525,3 +525,29 @@ def test_a_speed_limit_of_none_or_zero_is_no_limit_and_round_trips_through_the_p
         path = tmp_path / f"direction{scenario.source['direction']}.csv"
         write_plain(scenario, path)  # what the project writes (an episode, a conversion) it reads
         assert read_plain(path).road.speed_limit is None
+
+
+# --- the text of a table, built column by column ---------------------------------------------------
+
+@settings(max_examples=examples(200), deadline=None)
+@given(data=st.data(), rows=st.integers(0, 12))
+def test_a_table_is_written_as_pandas_writes_it(data, rows):
+    """Floats at the default decimals and at more (those without missing values, as written),
+    whole numbers and text (with commas, quotes or nothing in it: then pandas writes it), exactly
+    as `DataFrame.to_csv` with the float format writes them."""
+    from stlkit.traffic.highd import _csv_text, _pandas_text
+
+    floats = st.floats(-1e7, 1e7, allow_nan=False).map(lambda v: round(v, 2))
+    table = {
+        "frame": data.draw(st.lists(st.integers(-2**62, 2**62), min_size=rows, max_size=rows)),
+        "x": data.draw(st.lists(floats | st.just(float("nan")) | st.just(-0.0), min_size=rows, max_size=rows)),
+        "ttc": data.draw(st.lists(st.floats(-1e5, 1e5, allow_nan=False).map(lambda v: round(v, 3)),
+                                  min_size=rows, max_size=rows)),
+        "class": data.draw(st.lists(st.sampled_from(["Car", "Truck"]) | st.text(max_size=3), min_size=rows,
+                                    max_size=rows)),
+    }
+    df = pd.DataFrame({k: pd.Series(v, dtype=object if k == "class" else None) for k, v in table.items()})
+    df["x"] = df["x"].astype(float)
+    df["ttc"] = df["ttc"].astype(float)
+    decimals = {"x": 2, "ttc": 3}
+    assert "".join(_csv_text(df, decimals)) == _pandas_text(df, decimals)
