@@ -5,8 +5,8 @@ Many test modules drive, check or replay the same generated traffic, and the tes
 simulated eight times in one run. `generated` simulates a recording the first time a process of
 the run asks for it and leaves it in the run's folder (`FOLDER`, made by conftest and removed at
 the end of the run); later requests, from any process, read it back, and a process asking while
-another simulates it waits for that one. Outside a test run it simply
-simulates. The tests of the generator itself call the generator.
+another simulates it waits for that one. Outside a test run it simply simulates. The tests of the
+generator itself call the generator.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def generated(config: GeneratorConfig, recording_id: int = 1) -> list[Scenario]:
             with open(path, "rb") as f:
                 return pickle.load(f)
         scenarios = generate_recording(config, recording_id)
-        part = path.with_name(f"{path.name}.part")
+        part = path.with_name(f"{path.name}.{os.getpid()}")  # unique where there is no lock
         with open(part, "wb") as f:
             pickle.dump(scenarios, f, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(part, path)

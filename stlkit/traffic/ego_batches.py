@@ -158,30 +158,28 @@ class Rows:
         """The vehicles each ego's trace holds (those present with it at some frame, itself left
         out) and their slots: (ego (p,), vehicle k (p,), slot (p,), N). An ego's slots are the
         rows its vehicles take, in row order, numbered from 0."""
-        tr = self.tr
-        t0, t1 = tr.start[egos][:, None], tr.end[egos][:, None]
-        overlap = (tr.start[None] < t1) & (tr.end[None] > t0)  # (E, K)
-        overlap[np.arange(len(egos)), egos] = False
-        ego, k = np.nonzero(overlap)
-        used = np.zeros((len(egos), self.count), dtype=bool)  # (E, rows)
-        used[ego, self.of[k]] = True
+        ego, k, used = self._used(egos)
         slot = (np.cumsum(used, axis=1) - 1)[ego, self.of[k]]
         return ego, k, slot, int(used.sum(axis=1).max(initial=0))
 
     def slots(self, egos: np.ndarray, chunk: int = 1024) -> np.ndarray:
         """(E,) how many slots each ego's trace takes, in chunks of egos so that the (E, K)
         comparisons stay small in a long recording."""
-        tr = self.tr
         out = np.zeros(len(egos), dtype=np.int64)
         for i in range(0, len(egos), chunk):  # a loop over chunks of egos
-            part = egos[i:i + chunk]
-            overlap = (tr.start[None] < tr.end[part][:, None]) & (tr.end[None] > tr.start[part][:, None])
-            overlap[np.arange(len(part)), part] = False
-            used = np.zeros((len(part), self.count), dtype=bool)
-            e, k = np.nonzero(overlap)
-            used[e, self.of[k]] = True
-            out[i:i + chunk] = used.sum(axis=1)
+            out[i:i + chunk] = self._used(egos[i:i + chunk])[2].sum(axis=1)
         return out
+
+    def _used(self, egos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The (ego, vehicle k) pairs present together at some frame, the ego left out, (p,) each,
+        and which rows each ego's vehicles take, (E, rows) bool."""
+        tr = self.tr
+        overlap = (tr.start[None] < tr.end[egos][:, None]) & (tr.end[None] > tr.start[egos][:, None])  # (E, K)
+        overlap[np.arange(len(egos)), egos] = False
+        ego, k = np.nonzero(overlap)
+        used = np.zeros((len(egos), self.count), dtype=bool)
+        used[ego, self.of[k]] = True
+        return ego, k, used
 
 
 @dataclass(frozen=True)

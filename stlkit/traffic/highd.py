@@ -592,6 +592,7 @@ _QUOTED = re.compile(r'[,"\r\n]')  # a cell with one of these is written quoted
 
 
 def _pandas_text(df: pd.DataFrame, decimals: Mapping[str, int]) -> str:
+    """The same text through `DataFrame.to_csv`, which quotes what needs quoting."""
     out = df.copy()
     for c, d in decimals.items():
         if c in out and d != DECIMALS and out[c].dtype.kind == "f":
