@@ -149,8 +149,10 @@ def selection_cases(train: list[Case], count: int) -> list[Case]:
 
 
 def planner(name: str, critics: dict | None = None, weight: float = 0.0, horizon: float | None = None):
-    """A planner of the experiment by name; `learned` is the rule-book baseline plus every critic as -weight·V."""
-    from stlkit.planner.plan import ORACLE_HORIZON, RULEBOOK_HORIZON, baseline, keep_right_baseline, rulebook_baseline
+    """A planner of the experiment by name; `learned` is the rule-book baseline plus every critic as -weight·V,
+    within the value budget (`stlkit.planner.plan.VALUE_BUDGET`)."""
+    from stlkit.planner.plan import (ORACLE_HORIZON, RULEBOOK_HORIZON, VALUE_BUDGET, baseline, keep_right_baseline,
+                                     rulebook_baseline)
 
     match name:
         case "baseline":
@@ -163,7 +165,7 @@ def planner(name: str, critics: dict | None = None, weight: float = 0.0, horizon
             return rulebook_baseline(ORACLE_HORIZON)
         case "learned":
             extra = tuple((c, weight) for c in (critics or {}).values()) if weight else ()
-            return rulebook_baseline(horizon or RULEBOOK_HORIZON, critics=extra)
+            return rulebook_baseline(horizon or RULEBOOK_HORIZON, critics=extra, value_budget=VALUE_BUDGET)
     raise ValueError(f"unknown planner {name!r}")
 
 
@@ -608,8 +610,8 @@ SHIPPED_FILES = ("critic.pt", "config.json", "metrics.csv")
 
 def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) -> list[Path]:
     """Copy the shipped seed's (`shipped_seed`) final critics, configs and metrics from an experiment folder into
-    `dest/<rule>/`, and into `dest/experiment.json` the learned planner (its base, horizon and the
-    weight chosen for that seed) and what the demo needs to rebuild held-out windows.
+    `dest/<rule>/`, and into `dest/experiment.json` the learned planner (its base, horizon, value budget
+    and the weight chosen for that seed) and what the demo needs to rebuild held-out windows.
 
     An experiment that has not finished ships the best of its finished seeds; experiment.json then
     says so (`complete` false, `finished_seeds`, no `targets`, which need every seed).
@@ -618,7 +620,7 @@ def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) 
     V changes by less than a part in a thousand (torch casts them back when they are loaded).
     """
     from stlkit.errors import UsageError
-    from stlkit.planner.plan import RULEBOOK_HORIZON
+    from stlkit.planner.plan import RULEBOOK_HORIZON, VALUE_BUDGET
 
     results = Path(run_dir) / "results.json"
     if results.exists():
@@ -638,7 +640,8 @@ def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) 
     Path(dest).mkdir(parents=True, exist_ok=True)
     meta = {"scenarios": c["scenarios"], "held_out": c["held_out"], "seed": c["seed"], "steps": c["steps"],
             "training_seed": int(seed), "highd": bool(c.get("highd")), "critic_weight": runs[seed]["weight"],
-            "planner": {"base": REFERENCE, "rulebook": True, "horizon": RULEBOOK_HORIZON},
+            "planner": {"base": REFERENCE, "rulebook": True, "horizon": RULEBOOK_HORIZON,
+                        "value_budget": VALUE_BUDGET},
             "target": c["target"], "backup": c.get("backup", "policy"), "finished_seeds": sorted(runs),
             "complete": results.exists(), "targets": targets}
     write_text(Path(dest) / "experiment.json", json.dumps(meta, indent=1) + "\n")

@@ -88,6 +88,13 @@ class Planner:
     baseline); `critics` are (critic, weight) pairs, each added as -weight·V; `rulebook_mode`
     selects by `rules.rulebook` first and by cost among the best; `margin` [m] keeps the ego's box
     that far from every other vehicle's.
+
+    `value_budget` bounds what the critics may buy: the planner chooses only among candidates
+    that cost at most that much more, by every term but the critics', than the candidate it would
+    choose without them (the rule book first, as ever). A critic's value rewards whatever keeps
+    the rules in the states it saw, and slowing down keeps every rule of the interstate book; a
+    heavily weighted critic, unbounded, brought the ego to a standstill on an open road. None
+    leaves the critics unbounded.
     """
 
     config: PlannerConfig = PlannerConfig()
@@ -98,6 +105,7 @@ class Planner:
     rulebook_mode: bool = False
     margin: float = 0.5  # [m]
     tolerance: float = 1e-6  # rule-book ties
+    value_budget: float | None = None  # [cost] the most the critics may add to the choice without them
     chunk: int = 128  # candidates in the first rule-cost chunk; each further chunk doubles (smaller first
     # chunks saved nothing once large temporaries stayed on the heap: 11 ms at 128 against 15 ms at 32)
 
@@ -108,8 +116,7 @@ class Planner:
     def terms(self, situation: Situation) -> list[CostTerm]:
         """The standard terms and the critics' values for this situation (the rule cost comes apart)."""
         terms = standard_terms(situation.road, self.desired_speed, situation.goal_x, self.weights)
-        for i, (critic, weight) in enumerate(self.critics):
-            name = getattr(critic, "name", f"value_{i}")
+        for name, (critic, weight) in zip(self.critic_names(), self.critics):
             terms.append(value_term(lambda c, critic=critic: critic(c, situation), weight, name))
         return terms
 
@@ -121,6 +128,7 @@ class Planner:
         coll = collision.check(c, Obstacles.from_dense(situation.future()), cfg, margin=self.margin)
         valid = feas.feasible & ~coll.colliding
         terms = self.terms(situation)
+        critic_names = self.critic_names()
         if not valid.any():
             selection = select(c, terms, feas.feasible, coll.colliding, road, cfg)
             rules = None
@@ -133,15 +141,22 @@ class Planner:
         pool = c.take(idx)
         parts = evaluate(pool, terms)  # name → (V,)
         base = np.sum(list(parts.values()), axis=0) if parts else np.zeros(len(idx))
+        bounded = self.value_budget is not None and bool(critic_names)
         rules = None
         if self.rules is not None:
-            rules, done = self._rules_best_first(pool, base, situation)
+            rules, done = self._rules_best_first(pool, base, situation, everyone=bounded)
             rule_cost, scores = rules.cost, rules.scores
             parts["rules"] = np.where(done, rule_cost, np.nan)
         else:
             rule_cost, scores, done = np.zeros(len(idx)), None, np.ones(len(idx), dtype=bool)
         total_v = np.where(done, base + rule_cost, np.inf)  # (V,)
-        pick = best(scores if self.rulebook_mode else None, total_v, self.tolerance, allowed=done)
+        ranks = scores if self.rulebook_mode else None
+        allowed = done
+        if bounded:
+            plain = total_v - sum(parts[n] for n in critic_names)  # (V,) the cost without the critics
+            without = best(ranks, plain, self.tolerance, allowed=done)
+            allowed = done & (plain <= plain[without] + self.value_budget)
+        pick = best(ranks, total_v, self.tolerance, allowed=allowed)
         chosen = int(idx[pick])
 
         B = len(c)
@@ -158,10 +173,16 @@ class Planner:
                               {n: float(v[chosen]) for n, v in breakdown.items()})
         return Plan(selection, c, feas, coll, None if rules is None else _pick(rules, pick), costed)
 
-    def _rules_best_first(self, pool: Candidates, base: np.ndarray, situation: Situation):
+    def critic_names(self) -> list[str]:
+        """The names of the critics' cost terms, as `terms` names them."""
+        return [getattr(critic, "name", f"value_{i}") for i, (critic, _) in enumerate(self.critics)]
+
+    def _rules_best_first(self, pool: Candidates, base: np.ndarray, situation: Situation, everyone: bool = False):
         """The rules' verdicts on the V valid candidates that can still win (zeros elsewhere), and which those are (V,).
 
-        Chunks of candidates in order of `base` are costed until the bound rules out the rest.
+        Chunks of candidates in order of `base` are costed until the bound rules out the rest; with
+        `everyone`, all of them (the value budget compares each with the choice without critics,
+        which the bound does not know).
         """
         V, H = pool.x.shape[0], pool.x.shape[1] - 1
         rules = self.rules
@@ -185,8 +206,8 @@ class Planner:
                 scores[chunk] = ev.scores
             done[chunk] = True
             start, size = start + len(chunk), 2 * size
-            if start >= V:
-                break
+            if start >= V or everyone:
+                continue
             rest = base[order[start]]  # the cheapest candidate not yet costed, on its other terms alone
             if self.rulebook_mode:
                 clean = done & (scores <= self.tolerance).all(axis=1)
@@ -217,6 +238,13 @@ RULEBOOK_HORIZON = 3.0
 #: [s] the long-horizon oracle's: the rule-book planner that sees 8 s of the (replayed) future, which
 #: labels the situations a shorter horizon cannot handle.
 ORACLE_HORIZON = 8.0
+#: The learned planner's `value_budget`: the critics may choose a candidate that costs at most this
+#: much more by the other terms than the rule-book planner's own choice. 300 is the speed term of
+#: following a vehicle 10 m/s below the desired speed for the 3 s horizon, enough to stay behind a
+#: truck before a no-overtaking zone, and less than slowing down further from there. On training
+#: cases of the families (docs/learning.md) 100 broke R_I6 four times as often as 300, and 1 000
+#: stopped the ego as often as no budget at all.
+VALUE_BUDGET = 300.0
 #: The keep-right baseline's weight of `keep_right` [1/(m·s)]: a lane to the left for the whole 2 s
 #: horizon costs 2·3.75·2 = 15, about one lane change, so the ego leaves the rightmost lane only
 #: when held up and comes back soon after.

@@ -41,6 +41,10 @@ def add_arguments(p) -> None:
     p.add_argument("--replace", metavar="ID",
                    help="the planner takes over recorded vehicle ID from its first frame, with its state; its "
                         "goal is the vehicle's last x, and the vehicle leaves the traffic (no start is drawn)")
+    p.add_argument("--value-budget", type=float, metavar="COST",
+                   help="the critics choose only among candidates that cost at most COST more, by the other terms, "
+                        "than the choice without them (default: the shipped planner's with --critic shipped, "
+                        "else unbounded)")
     p.add_argument("--reactive", action="store_true",
                    help="the other vehicles react: IDM + MOBIL of the generator from their recorded state")
 
@@ -96,13 +100,14 @@ def _shipped(spec: str, weight: float | None) -> list:
 
 
 def _shipped_planner() -> dict:
-    """The planner the shipped critics were trained and chosen with: {"rulebook": bool, "horizon": [s]}."""
+    """The planner the shipped critics were chosen with: {"rulebook": bool, "horizon": [s], "value_budget": cost or
+    None} (critics shipped before the budget had none)."""
     import json
 
     from stlkit.learning.experiment import SHIPPED
 
     meta = json.loads((SHIPPED / "experiment.json").read_text())
-    return meta.get("planner", {"rulebook": False, "horizon": 2.0})
+    return {"value_budget": None, **meta.get("planner", {"rulebook": False, "horizon": 2.0})}
 
 
 def _planner_config(args):
@@ -148,6 +153,8 @@ def run(args) -> int:
         raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
     if not args.time_limit > 0:
         raise UsageError(f"--time-limit must be positive, got {args.time_limit}")
+    if args.value_budget is not None and not args.value_budget >= 0 or args.value_budget == float("inf"):
+        raise UsageError(f"--value-budget must be a finite cost of 0 or more, got {args.value_budget}")
     config = _planner_config(args)
 
     from stlkit.planner.plan import baseline
@@ -172,14 +179,15 @@ def run(args) -> int:
         raise UsageError(f"{path}: the recording holds no vehicles")
 
     critics = [c for spec in args.critic for c in _critics(spec)]
-    rulebook = args.rulebook
+    rulebook, budget = args.rulebook, args.value_budget
     if any(spec.split(":")[0] == "shipped" for spec in args.critic):  # the learned planner as the experiment built it
         base = _shipped_planner()
         rulebook = rulebook or base["rulebook"]
+        budget = base["value_budget"] if budget is None else budget
         if args.horizon is None:
             config = replace(config, horizon=float(base["horizon"]))
     _check_critic_reach(critics, config)
-    planner = baseline(config, rulebook_mode=rulebook, critics=critics)
+    planner = baseline(config, rulebook_mode=rulebook, critics=critics, value_budget=budget)
     env_config = EnvConfig(time_limit=args.time_limit, traffic="reactive" if args.reactive else "replay")
     if args.replace is not None:
         scenarios = [_replaced(scenarios, _vehicle_id(args.replace), path, env_config, config)]

@@ -108,6 +108,40 @@ def test_critics_are_value_terms_and_any_number_of_them_plug_in(situations):
     assert plan.trajectory.y[0, -1] > plain.trajectory.y[0, -1]
 
 
+
+def _stops(c, situation):
+    """A critic that values a standstill: V falls with the speed at the candidate's end."""
+    return -c.s_d[:, -1]
+
+
+@pytest.mark.parametrize("rulebook_mode", [False, True])
+def test_a_value_budget_bounds_what_the_critics_buy_by_the_other_terms(situations, rulebook_mode):
+    """The choice with critics costs, by every term but theirs, at most the budget more than the
+    choice without them; among those candidates the critics decide; no budget: they decide alone."""
+    budget, weight = 40.0, 1e4
+    plain = baseline(rulebook_mode=rulebook_mode)
+    unbounded = replace(plain, critics=[(_stops, weight)])
+    bounded = replace(unbounded, value_budget=budget)
+    slower = 0
+    for s in situations[::4]:
+        without, free, held = plain.plan(s), unbounded.plan(s), bounded.plan(s)
+        if without.selection.fallback:
+            continue
+        assert held.costed.sum() == held.selection.valid.sum()  # the budget needs every candidate's rule cost
+        other = held.selection.total - held.selection.breakdown["value_0"]  # (B,) the cost without the critic
+        ref = without.selection.index
+        assert other[ref] == pytest.approx(without.selection.total[ref])
+        if rulebook_mode:  # the rule book still comes first
+            assert (held.rules.scores[0] <= without.rules.scores[0] + 1e-6).all()
+        within = held.selection.valid & (other <= other[ref] + budget)
+        assert within[held.selection.index]
+        speed = held.candidates.s_d[:, -1]
+        assert speed[held.selection.index] == pytest.approx(speed[within].min()) or rulebook_mode
+        assert free.trajectory.s_d[0, -1] <= held.trajectory.s_d[0, -1] + 1e-9
+        slower += free.trajectory.s_d[0, -1] < held.trajectory.s_d[0, -1] - 1.0
+    assert slower  # unbounded, the critic slowed the ego further than the budget lets it
+
+
 def test_the_baseline_cannot_keep_R_I6_when_the_sign_comes_into_its_horizon_too_late():
     """The limitation a critic must remove: a 2 s horizon sees the no-overtaking zone only once
     the ego is beside the truck, too late to get back to the right lane, although falling back
