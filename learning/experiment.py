@@ -151,8 +151,14 @@ def selection_cases(train: list[Case], count: int) -> list[Case]:
 def planner(name: str, critics: dict | None = None, weight: float = 0.0, horizon: float | None = None):
     """A planner of the experiment by name; `learned` is the rule-book baseline plus every critic as -weight·V,
     within the value budget (`stlkit.planner.plan.VALUE_BUDGET`)."""
-    from stlkit.planner.plan import (ORACLE_HORIZON, RULEBOOK_HORIZON, VALUE_BUDGET, baseline, keep_right_baseline,
-                                     rulebook_baseline)
+    from stlkit.planner.plan import (
+        ORACLE_HORIZON,
+        RULEBOOK_HORIZON,
+        VALUE_BUDGET,
+        baseline,
+        keep_right_baseline,
+        rulebook_baseline,
+    )
 
     match name:
         case "baseline":

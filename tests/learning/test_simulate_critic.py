@@ -56,3 +56,25 @@ def test_bad_critic_is_one_line_and_exit_2(capsys, run_dir, recording, tmp_path,
                  str(tmp_path / "sim")])
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("budget", ["-1", "nan", "inf"])
+def test_a_bad_value_budget_is_one_line_and_exit_2(capsys, run_dir, recording, tmp_path, budget):
+    code = main(["simulate", str(recording), "--critic", str(run_dir), "--value-budget", budget, "--out",
+                 str(tmp_path / "sim")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--value-budget must be a finite cost of 0 or more" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_the_shipped_planner_names_its_value_budget(tmp_path, monkeypatch):
+    """Critics shipped before the budget existed drive unbounded; those shipped with it, with it."""
+    from stlkit.learning.commands import simulate
+    from stlkit.learning import experiment
+
+    monkeypatch.setattr(experiment, "SHIPPED", tmp_path)
+    (tmp_path / "experiment.json").write_text(json.dumps({"planner": {"rulebook": True, "horizon": 3.0}}))
+    assert simulate._shipped_planner() == {"rulebook": True, "horizon": 3.0, "value_budget": None}
+    (tmp_path / "experiment.json").write_text(json.dumps({"planner": {"rulebook": True, "horizon": 3.0,
+                                                                      "value_budget": 300.0}}))
+    assert simulate._shipped_planner()["value_budget"] == 300.0
