@@ -6,7 +6,9 @@ Replays the ego of a generated recording that stays longest, frame by frame, thr
 `stlkit.Monitor`, and prints frames per second for each rule alone and for the three together,
 with the mean number of vehicles around per frame and the monitor's window in samples. Then it
 repeats the three rules at the planner's 10 Hz, and times a rule with an unbounded `O` over the
-first and the second half of the track.
+first and the second half of the track. Last, `stlkit.traffic.fleet.Fleet` judges every vehicle of
+each frame as the ego at once: frames per second, and ego-frames per second (vehicles judged per
+frame × frames per second).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import time
 import numpy as np
 
 from stlkit.planner.sim import resample
+from stlkit.traffic.fleet import Fleet, fleet_frames
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.online import Monitor, frames
 from stlkit.traffic.rulefiles import load_rules
@@ -48,9 +51,24 @@ def main() -> None:
     ten = Scenario(sc.road, resample(sc.traffic, 0.1), sc.source)
     fps, window = rate(ten, ["R_G1", "R_I2", "R_I6"])
     print(f"{'three rules, 10 Hz':<18} {fps:8.0f} frames/s  window {window}")
+    fps, per_frame = fleet_rate(sc, ego)
+    print(f"{'fleet, three rules':<18} {fps:8.0f} frames/s with {per_frame:.1f} vehicles judged per frame: "
+          f"{fps * per_frame:.0f} ego-frames/s")
     halves = running_halves(sc, ego)
     print(f"{'EVER (unbounded O)':<18} {halves[0]:8.0f} frames/s in the first half of the track, {halves[1]:.0f} in "
           "the second: the running values do not grow with the history")
+
+
+def fleet_rate(scenario: Scenario, ego: int) -> tuple[float, float]:
+    """Frames per second of the fleet over the frames of the ego's track, and vehicles per frame."""
+    tr = scenario.traffic
+    k = tr.index_of(ego)
+    replay = list(fleet_frames(scenario))[int(tr.start[k]):int(tr.end[k])]
+    f = Fleet(load_rules(), ["R_G1", "R_I2", "R_I6"], dt=tr.dt, road=scenario.road)
+    start = time.perf_counter()
+    for frame in replay:
+        f.step(frame)
+    return len(replay) / (time.perf_counter() - start), float(np.mean([len(fr["id"]) for fr in replay]))
 
 
 #: A rule with an unbounded past window over every vehicle: its state is a running value per slot.

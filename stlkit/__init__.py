@@ -25,7 +25,7 @@ from stlkit.lang.syntax import unparse
 __all__ = [
     "parse_formula", "parse_declarations", "unparse", "compile_formula", "robustness", "Evaluator",
     "Registry", "PredicateSpec", "SignalSpec", "Trace", "load_rules", "check", "results_frame", "Monitor",
-    "__version__",
+    "Fleet", "__version__",
     "StlError", "StlSyntaxError", "StlNameError", "StlTypeError", "RuleBookError", "TraceError", "DataError",
     "UsageError",
 ]
@@ -45,6 +45,10 @@ def __getattr__(name):
         from stlkit.traffic.online import Monitor
 
         return Monitor
+    if name == "Fleet":
+        from stlkit.traffic.fleet import Fleet
+
+        return Fleet
     if name == "results_frame":
         from stlkit.traffic.report import results_frame
 

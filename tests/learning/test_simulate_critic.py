@@ -69,8 +69,8 @@ def test_a_bad_value_budget_is_one_line_and_exit_2(capsys, run_dir, recording, t
 
 def test_the_shipped_planner_names_its_value_budget(tmp_path, monkeypatch):
     """Critics shipped before the budget existed drive unbounded; those shipped with it, with it."""
-    from stlkit.learning.commands import simulate
     from stlkit.learning import experiment
+    from stlkit.learning.commands import simulate
 
     monkeypatch.setattr(experiment, "SHIPPED", tmp_path)
     (tmp_path / "experiment.json").write_text(json.dumps({"planner": {"rulebook": True, "horizon": 3.0}}))
