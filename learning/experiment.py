@@ -227,7 +227,9 @@ def seed_run(config: ExperimentConfig, seed: int, train: list[Case], held: list[
         trained_s = time.perf_counter() - clock
         critics = load_critics({rule: t["run"] for rule, t in training.items()})
         clock = time.perf_counter()
-        weight, table = choose_weight(critics, selection_cases(train, config.selection), config.weights)
+        chosen = selection_cases(train, config.selection)
+        weight, table = choose_weight(critics, chosen, config.weights,
+                                      without=lambda: selection_without(Path(config.out), chosen))
         chosen_s = time.perf_counter() - clock
         clock = time.perf_counter()
         episodes = drive_cases("learned", held, critics, weight)
@@ -265,22 +267,44 @@ def train_phases(config: ExperimentConfig, seed: int, train: list[Case], folder:
     return out
 
 
-def choose_weight(critics: dict[str, object], train: list[Case], weights: tuple[float, ...]) -> tuple[float, dict]:
+def choose_weight(critics: dict[str, object], train: list[Case], weights: tuple[float, ...],
+                  without: Callable[[], dict] | None = None) -> tuple[float, dict]:
     """The critics' weight, chosen on training cases (never on held-out ones); 0 is the rule-book baseline.
 
     Every weight drives the learned planner on the cases; the weight kept has the fewest ego-at-fault
     collisions, then the fewest episodes that break R_G1, then R_I6, then R_I2 (the rule book's
     order), then the fewest goals missed, then is the smallest. Returns it and every weight's counts.
+    `without()` gives w = 0's counts, which are the same for every seed (`selection_without`); it is
+    asked last, so that a run that computes them once in parallel has them by then.
     """
+    table = {}
+    for w in sorted(weights, key=lambda w: w == 0):  # a loop over the candidate weights, 0 last
+        table[w] = without() if w == 0 and without is not None else counts(drive_cases("learned", train, critics, w))
+    return min(weights, key=lambda w: (*rank(table[w]), w)), {str(w): table[w] for w in weights}
+
+
+def counts(episodes: list[dict]) -> dict:
+    """What the weight's choice counts of a planner's episodes: ego-at-fault collisions, the episodes
+    breaking each rule, the goals missed."""
     from stlkit.learning.evaluation import RULES
 
-    table = {}
-    for w in weights:  # a loop over the candidate weights
-        episodes = drive_cases("learned", train, critics, w)
-        table[w] = {"ego_at_fault_collisions": sum(e["collision"] and e["ego_at_fault"] for e in episodes),
-                    **{r: sum(e["robustness"][r] < 0 for e in episodes) for r in RULES},
-                    "goal_missed": sum(not e["goal_reached"] for e in episodes), "episodes": len(episodes)}
-    return min(weights, key=lambda w: (*rank(table[w]), w)), {str(w): counts for w, counts in table.items()}
+    return {"ego_at_fault_collisions": sum(e["collision"] and e["ego_at_fault"] for e in episodes),
+            **{r: sum(e["robustness"][r] < 0 for e in episodes) for r in RULES},
+            "goal_missed": sum(not e["goal_reached"] for e in episodes), "episodes": len(episodes)}
+
+
+def selection_without(out: Path, chosen: list[Case]) -> dict:
+    """w = 0's counts on the weight's cases: the rule-book baseline, no critic, so the same for every
+    seed; computed once and kept beside the baselines (with its wall time [s])."""
+    def compute():
+        start = time.perf_counter()
+        return {"counts": counts(drive_cases("learned", chosen)), "wall_s": time.perf_counter() - start}
+
+    return _stage(out / WITHOUT, compute)["counts"]
+
+
+#: w = 0's counts on the weight's cases, in the experiment's folder (`selection_without`).
+WITHOUT = Path("baselines") / "selection_without_critics.json"
 
 
 def rank(counts: dict) -> tuple:
@@ -464,7 +488,11 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     clock = time.perf_counter()
     with ProcessPoolExecutor(max_workers=config.jobs, mp_context=get_context("spawn")) if config.jobs > 1 else \
             _Inline() as pool:
-        seeds = {s: pool.submit(seed_run, config, s, train, held) for s in config.seeds}  # the long tasks first
+        # w = 0's counts on the weight's cases first, where a seed is still to run (every seed asks for
+        # them at the end of its choice), then the long tasks
+        without = pool.submit(selection_without, out, selection_cases(train, config.selection)) \
+            if not all(found[:len(config.seeds)]) else None
+        seeds = {s: pool.submit(seed_run, config, s, train, held) for s in config.seeds}
         base = {(n, k): pool.submit(baseline_part, out, n, k, parts, held) for n in BASELINES for k in range(parts)}
         runs = {}
         for s, f in seeds.items():
@@ -472,6 +500,8 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
             log(f"seed {s}: weight {runs[s]['weight']:g}, "
                 + ", ".join(f"{k} {v / 60:.1f} min" for k, v in runs[s]["wall_s"].items()))
         baselines = {n: _join([base[(n, k)].result() for k in range(parts)], held) for n in BASELINES}
+        if without is not None:
+            without.result()  # done long before; raises what went wrong in it
     computed_s = time.perf_counter() - clock
     log(f"seeds and baselines: {computed_s / 60:.1f} min")
 
@@ -487,7 +517,8 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
                     or [c.scenario for c in held], figures)
     summary = summarise(baselines, runs, held)
     stages_s = sum(sum(r["wall_s"].values()) for r in runs.values()) + \
-        sum(f.result()["wall_s"] for f in base.values())
+        sum(f.result()["wall_s"] for f in base.values()) + \
+        (json.loads((out / WITHOUT).read_text())["wall_s"] if (out / WITHOUT).exists() else 0.0)
     stored = kept and (out / TIMINGS).exists()  # a rerun of a finished run: its own times stand
     if stored:
         timings = _timings(json.loads((out / TIMINGS).read_text()))

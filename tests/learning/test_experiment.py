@@ -76,7 +76,7 @@ def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
     files = ship(out, tmp_path / "critics")
     assert sum(f.stat().st_size for f in files) < 800_000
     meta = json.loads((tmp_path / "critics" / "experiment.json").read_text())
-    assert meta["planner"] == {"base": "rulebook", "rulebook": True, "horizon": 3.0}
+    assert meta["planner"] == {"base": "rulebook", "rulebook": True, "horizon": 3.0, "value_budget": 300.0}
     seed = results["shipped_seed"]
     assert meta["critic_weight"] == results["seeds"][str(seed)]["weight"] and meta["training_seed"] == seed
     assert (meta["scenarios"], meta["seed"], meta["held_out"]) == (4, 3, 0.5)

@@ -8,7 +8,7 @@ number worked out by hand.
 import numpy as np
 import pytest
 
-from stlkit.learning.experiment import choose_weight, shipped_seed
+from stlkit.learning.experiment import WITHOUT, choose_weight, selection_without, shipped_seed
 from stlkit.learning.heatmap import Grid, fall_start, lane_rows
 from stlkit.learning.report import markdown, write_markdown
 from stlkit.traffic.world import Dense, Road, Sign
@@ -74,11 +74,13 @@ def test_fall_start_needs_the_grid_to_reach_beyond_the_critics_sight():
 # --------------------------------------------------------------------------- choose_weight
 
 
-def fake_driving(monkeypatch, counts):
+def fake_driving(monkeypatch, counts, driven=None):
     """Episodes whose outcome is looked up in `counts`: weight -> list of (ego-at-fault collision, broken
-    rules, goal reached) per training case."""
+    rules, goal reached) per training case; each weight driven is appended to `driven`."""
     def drive_cases(name, cases, critics=None, weight=0.0, horizon=None):
         assert name == "learned"
+        if driven is not None:
+            driven.append(weight)
         return [{"collision": fault, "ego_at_fault": fault, "goal_reached": goal,
                  "robustness": {r: -0.1 if r in broken else 0.1 for r in ("R_G1", "R_I6", "R_I2")}}
                 for fault, broken, goal in counts[weight]]
@@ -131,6 +133,19 @@ def test_the_seed_shipped_is_the_one_best_on_the_training_cases():
 def test_no_critic_may_be_chosen(monkeypatch):
     train = fake_driving(monkeypatch, {0.0: [OK, OK], 3.0: [(False, ("R_I2",), True), OK]})
     assert choose_weight(CRITICS, train, (0.0, 3.0))[0] == 0.0
+
+
+
+def test_w0_is_asked_last_and_its_counts_are_computed_once_for_every_seed(monkeypatch, tmp_path):
+    driven, asked = [], []
+    train = fake_driving(monkeypatch, {0.0: [OK, (False, ("R_I6",), True)], 3.0: [OK, OK]}, driven)
+    for seed in range(3):  # three seeds, one folder
+        w, table = choose_weight(CRITICS, train, (0.0, 3.0),
+                                 without=lambda: asked.append(len(driven)) or selection_without(tmp_path, train))
+        assert w == 3.0 and table["0.0"]["R_I6"] == 1 and list(table) == ["0.0", "3.0"]
+    assert driven == [3.0, 0.0, 3.0, 3.0]  # w = 0 driven once, by the first seed, after its other weights
+    assert asked == [1, 3, 4]
+    assert (tmp_path / WITHOUT).exists()
 
 
 # --------------------------------------------------------------------------- the report
