@@ -150,8 +150,18 @@ def _single_lane_raw(ctx, a):
 
 @predicate(VEHICLE, VEHICLE)
 def in_same_lane(ctx, a, b):
-    """a and b share a lane: min(dist(a, lanes(b)), dist(b, lanes(a))). [lateral]"""
-    return scaled(_in_same_lane_raw(ctx, a, b), LATERAL)
+    """a and b share a lane: min(dist(a, lanes(b)), dist(b, lanes(a))). [lateral]
+
+    Symmetric, so computed once per evaluation for both orders (R_G1 asks for in_same_lane(ego, x)
+    and, inside cut_in(x, ego), for in_same_lane(x, ego))."""
+    cache = getattr(ctx, "cache", None)
+    if cache is None or not (hasattr(a, "memo") and hasattr(b, "memo")):
+        return scaled(_in_same_lane_raw(ctx, a, b), LATERAL)
+    key = (in_same_lane, frozenset((id(a), id(b))))  # the views live as long as the evaluation's trace
+    hit = cache.get(key)
+    if hit is None:
+        hit = cache[key] = scaled(_in_same_lane_raw(ctx, a, b), LATERAL)
+    return hit
 
 
 @predicate(VEHICLE)
