@@ -622,13 +622,19 @@ def machine(config: ExperimentConfig) -> dict:
 
 
 def _plain(o):
-    """JSON-ready: numpy scalars to Python, NaN to None, tuples to lists, int keys to strings."""
+    """JSON-ready: numpy scalars to Python, NaN to None, tuples to lists, int keys to strings; floats
+    to 6 decimals, but a value that would round to 0 keeps 6 significant digits: a robustness of
+    -3e-8 is a broken rule, which -0.0 would count as kept."""
     if isinstance(o, dict):
         return {str(k): _plain(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
         return [_plain(v) for v in o]
     if isinstance(o, (np.floating, float)):
-        return None if not math.isfinite(float(o)) else round(float(o), 6)
+        x = float(o)
+        if not math.isfinite(x):
+            return None
+        r = round(x, 6)
+        return r if r != 0 or x == 0 else float(f"{x:.6g}")
     if isinstance(o, np.integer):
         return int(o)
     if isinstance(o, np.bool_):

@@ -8,7 +8,7 @@ number worked out by hand.
 import numpy as np
 import pytest
 
-from stlkit.learning.experiment import WITHOUT, choose_weight, selection_without, shipped_seed
+from stlkit.learning.experiment import WITHOUT, _plain, choose_weight, selection_without, shipped_seed
 from stlkit.learning.heatmap import Grid, fall_start, lane_rows
 from stlkit.learning.report import markdown, write_markdown
 from stlkit.traffic.world import Dense, Road, Sign
@@ -359,3 +359,10 @@ def test_a_rules_critic_trains_in_the_windows_and_its_own_families():
     assert all(t[0] == Recording(Road(())) for t in traffic.values())  # the window, its sign taken away
     assert traffic["R_I6"][1:] == ["truck"] and traffic["R_G1"][1:] == ["cut"] and traffic["R_I2"][1:] == ["slow"]
     assert traffic[None][1:] == ["truck", "cut", "slow"]
+
+
+def test_stored_numbers_keep_their_sign():
+    """A rule broken by a hair stays broken in the stored episodes: the verdicts are counted from them."""
+    assert _plain({"R_I6": -2.8669399796399377e-08, "R_G1": 0.05292867035332352, "zero": 0.0, "nan": np.nan}) == \
+        {"R_I6": -2.86694e-08, "R_G1": 0.052929, "zero": 0.0, "nan": None}
+    assert _plain(np.float64(-4e-7)) < 0 and _plain(1234.5678915) == 1234.567892 and _plain((1, np.int64(2))) == [1, 2]
