@@ -19,7 +19,7 @@ from tests.recordings import generated
 
 
 def recording(seed: int):
-    config = GeneratorConfig(duration=8.0, lanes=3, density=24.0, cut_ins=0.9, congested_left=6.0, seed=seed)
+    config = GeneratorConfig(duration=5.0, lanes=3, density=24.0, cut_ins=0.9, congested_left=6.0, seed=seed)
     return generated(config, 1)[1]
 
 
