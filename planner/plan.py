@@ -112,6 +112,8 @@ class Planner:
     def __post_init__(self) -> None:
         if self.rulebook_mode and (self.rules is None or self.rules.rulebook is None):
             raise ValueError("rule-book mode needs a rule cost with a rule book")
+        if self.value_budget is not None and not 0 <= self.value_budget < np.inf:
+            raise ValueError(f"value_budget must be a finite cost of 0 or more, or None; got {self.value_budget!r}")
 
     def terms(self, situation: Situation) -> list[CostTerm]:
         """The standard terms and the critics' values for this situation (the rule cost comes apart)."""

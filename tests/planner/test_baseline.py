@@ -142,6 +142,12 @@ def test_a_value_budget_bounds_what_the_critics_buy_by_the_other_terms(situation
     assert slower  # unbounded, the critic slowed the ego further than the budget lets it
 
 
+@pytest.mark.parametrize("budget", [-1.0, float("nan"), float("inf")])
+def test_a_value_budget_is_a_finite_cost_of_0_or_more(budget):
+    with pytest.raises(ValueError, match="value_budget must be a finite cost"):
+        replace(baseline(), value_budget=budget)
+
+
 def test_the_baseline_cannot_keep_R_I6_when_the_sign_comes_into_its_horizon_too_late():
     """The limitation a critic must remove: a 2 s horizon sees the no-overtaking zone only once
     the ego is beside the truck, too late to get back to the right lane, although falling back
