@@ -26,9 +26,8 @@ import numpy as np
 from stlkit.errors import UsageError
 from stlkit.lang.program import RuleSet
 from stlkit.lang.registry import LazySignals, Trace
-from stlkit.traffic.online import FRAME_FIELDS, Monitor, _vehicles
-from stlkit.traffic.traces import vehicle_signals
-from stlkit.traffic.world import CHANNELS, Road
+from stlkit.traffic.online import Monitor, _vehicles, block_signals, vehicles_at
+from stlkit.traffic.world import Road
 
 __all__ = ["Fleet"]
 
@@ -58,10 +57,9 @@ class Fleet(Monitor):
         self.frame += 1
         col = self.frame % self._K
         ids, values = _vehicles(vehicles)
-        self._place(ids, values, col)
+        slots = self._place(ids, values, col)  # (E,)
         if not len(ids):
             return {name: np.zeros(0) for name in self.names}
-        slots = self._slots_of(ids)  # (E,)
         traces: dict[int, tuple[Trace, np.ndarray]] = {}  # rules with windows of one length share a trace
         out = {}
         for rule in self._compiled:  # a loop over the rules (a handful)
@@ -74,13 +72,6 @@ class Fleet(Monitor):
             out[rule.name] = value[order]
         return out
 
-    def _slots_of(self, ids: np.ndarray) -> np.ndarray:
-        """The slot of each id of the newest frame, (E,)."""
-        col = self.frame % self._K
-        live = np.flatnonzero(self._seen[:, col])
-        order = np.argsort(self._slot_ids[live], kind="stable")
-        return live[order][np.searchsorted(self._slot_ids[live][order], ids)]
-
     def _fleet_trace(self, T: int, slots: np.ndarray) -> tuple[Trace, np.ndarray]:
         """The last T frames with the vehicles present now as egos (E, T) among every vehicle seen
         in them (N, T), and for each vehicle of the frame (given order) its ego row."""
@@ -91,13 +82,7 @@ class Fleet(Monitor):
         pos = np.searchsorted(rows, egos)  # (E,) each ego's row among the others
         present = np.broadcast_to(seen[rows], (len(egos),) + (len(rows), T)).copy()  # (E, N, T)
         present[np.arange(len(egos)), pos, :] = False  # no ego is one of its own others
-        block = self._others[:, rows][:, :, cols]  # (C, N, T)
-        length, width, box = (FRAME_FIELDS.index(f) for f in ("length", "width", "box_length"))
-        channel = {name: block[i] for i, name in enumerate(CHANNELS)}
-        seen_rows = seen[rows]
-        recorded = None if np.isnan(block[box][seen_rows]).all() else (lambda: (block[box], block[box + 1]))
-        others = vehicle_signals(channel.__getitem__, np.fmax.reduce(block[length], axis=1),
-                                 np.fmax.reduce(block[width], axis=1), seen_rows, self.rotated, box=recorded)
+        others = block_signals(self._others[:, rows][:, :, cols], seen[rows], self.rotated)  # (N, T) each
         ego = LazySignals({name: (lambda name=name: others[name][pos, :]) for name in others}, (len(egos), T))
         order = np.argsort(np.argsort(slots, kind="stable"), kind="stable")  # given order → slot order
         return Trace(ego, others, present, context=self.road), order
@@ -113,9 +98,4 @@ def fleet_frames(scenario):
         cut = tr.cut(0, tr.num_samples, np.arange(tr.num_vehicles))
         box = (cut.dense(tr.box[:, 0]), cut.dense(tr.box[:, 1]))
     for t in range(tr.num_samples):  # the caller's loop over time: one frame at a time is the point
-        on = d.present[:, t]
-        frame = {name: getattr(d, name)[on, t] for name in CHANNELS}
-        frame.update(id=d.ids[on], length=d.length[on], width=d.width[on])
-        if box is not None:
-            frame.update(box_length=box[0][on, t], box_width=box[1][on, t])
-        yield frame
+        yield vehicles_at(d, box, t)

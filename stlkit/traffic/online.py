@@ -33,14 +33,14 @@ import numpy as np
 from stlkit.errors import UsageError
 from stlkit.lang.horizon import future_reach, past_reach, unbounded_past_looking_ahead
 from stlkit.lang.program import RuleSet, judged_body
-from stlkit.lang.registry import Trace
+from stlkit.lang.registry import LazySignals, Trace
 from stlkit.lang.running import VACANT, Running
 from stlkit.traffic.monitor import CompiledRule, compile_rules
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.traces import first_row, vehicle_signals
 from stlkit.traffic.world import CHANNELS, Road
 
-__all__ = ["Monitor", "FRAME_FIELDS"]
+__all__ = ["Monitor", "FRAME_FIELDS", "block_signals", "vehicles_at"]
 
 #: What a frame gives of the ego and of every other vehicle: the road-frame channels ([m], [m/s],
 #: [m/s²], [rad]) and the size [m]. `heading` may be left out (atan2(vy, vx) then), `ax` and `ay` too (0),
@@ -117,8 +117,9 @@ class Monitor:
         traces: dict[tuple[int, bool], Trace] = {}  # rules with windows of one length share a trace and its signals
         return {rule.name: self._value(rule, traces) for rule in self._compiled}
 
-    def _place(self, ids: np.ndarray, values: np.ndarray, col: int) -> None:
-        """Write the frame's vehicles into their slots at ring column col (new vehicles get free slots)."""
+    def _place(self, ids: np.ndarray, values: np.ndarray, col: int) -> np.ndarray:
+        """Write the frame's vehicles into their slots at ring column col (new vehicles get free slots);
+        the slot of each, (N,)."""
         live = self._seen.any(axis=1)  # (S,) slots whose vehicle was seen in the last K frames before this one
         self._seen[:, col] = False  # column col held frame f - K, which leaves the window
         self._others[:, :, col] = np.nan
@@ -142,6 +143,7 @@ class Monitor:
             self._others[:, slots[~known], :] = np.nan
         self._seen[slots, col] = True
         self._others[:, slots, col] = values
+        return slots
 
     def _free(self, live: np.ndarray) -> np.ndarray:
         """The slots a new vehicle may take: not live, and not the vacant one of running values."""
@@ -186,17 +188,17 @@ class Monitor:
         present = seen[rows]
         others = self._others[:, rows][:, :, cols]  # (C, N, T)
         ego = self._ego[:, cols][:, None, :]  # (C, 1, T)
-        length, width, box = (FRAME_FIELDS.index(f) for f in ("length", "width", "box_length"))
+        ego_signals = first_row(block_signals(ego, np.ones((1, T), dtype=bool), self.rotated))
+        return Trace(ego_signals, block_signals(others, present, self.rotated), present, context=self.road)
 
-        def signals(block: np.ndarray, present: np.ndarray):
-            channel = {name: block[i] for i, name in enumerate(CHANNELS)}
-            size = lambda i: np.fmax.reduce(block[i], axis=1)  # (N,) NaN where absent, and a vehicle is present once
-            recorded = None if np.isnan(block[box][present]).all() else (lambda: (block[box], block[box + 1]))
-            return vehicle_signals(channel.__getitem__, size(length), size(width), present, self.rotated,
-                                   box=recorded)
 
-        ego_signals = first_row(signals(ego, np.ones((1, T), dtype=bool)))
-        return Trace(ego_signals, signals(others, present), present, context=self.road)
+def block_signals(block: np.ndarray, present: np.ndarray, rotated: bool) -> LazySignals:
+    """The signals (N, T) of ring rows `block` (C, N, T) of FRAME_FIELDS, present where `present`."""
+    length, width, box = (FRAME_FIELDS.index(f) for f in ("length", "width", "box_length"))
+    channel = {name: block[i] for i, name in enumerate(CHANNELS)}
+    size = lambda i: np.fmax.reduce(block[i], axis=1)  # (N,) NaN where absent, and a vehicle is present once
+    recorded = None if np.isnan(block[box][present]).all() else (lambda: (block[box], block[box + 1]))
+    return vehicle_signals(channel.__getitem__, size(length), size(width), present, rotated, box=recorded)
 
 
 def _fields(frame: Mapping[str, float], who: str) -> np.ndarray:
@@ -249,12 +251,16 @@ def frames(scenario, ego_id: int):
         box = (cut.dense(tr.box[:, 0]), cut.dense(tr.box[:, 1]))
         box_ego = (cut_ego.dense(tr.box[:, 0]), cut_ego.dense(tr.box[:, 1]))
     for t in range(t1 - t0):  # the caller's loop over time: one frame at a time is the point
-        on = d.present[:, t]
-        ego = {name: float(getattr(e, name)[0, t]) for name in CHANNELS}
-        ego.update(length=float(e.length[0]), width=float(e.width[0]))
-        frame = {name: getattr(d, name)[on, t] for name in CHANNELS}
-        frame.update(id=d.ids[on], length=d.length[on], width=d.width[on])
-        if box is not None:
-            ego.update(box_length=float(box_ego[0][0, t]), box_width=float(box_ego[1][0, t]))
-            frame.update(box_length=box[0][on, t], box_width=box[1][on, t])
-        yield ego, frame
+        ego = {name: float(v[0]) for name, v in vehicles_at(e, box_ego, t).items() if name != "id"}
+        yield ego, vehicles_at(d, box, t)
+
+
+def vehicles_at(d, box: tuple[np.ndarray, np.ndarray] | None, t: int) -> dict[str, np.ndarray]:
+    """The fields and ids (N,) of the vehicles of a dense window present at its column t, with
+    their recorded boxes (N, T) along x and y where given."""
+    on = d.present[:, t]
+    frame = {name: getattr(d, name)[on, t] for name in CHANNELS}
+    frame.update(id=d.ids[on], length=d.length[on], width=d.width[on])
+    if box is not None:
+        frame.update(box_length=box[0][on, t], box_width=box[1][on, t])
+    return frame

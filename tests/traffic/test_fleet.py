@@ -23,9 +23,9 @@ def recording(seed: int):
     return generated(config, 1)[1]
 
 
-def fleet_traces(scenario, names=None) -> tuple[Fleet, dict[str, dict[int, np.ndarray]]]:
+def fleet_traces(scenario, names=None, rotated=True) -> tuple[Fleet, dict[str, dict[int, np.ndarray]]]:
     """Each rule's values by vehicle id over the frames the vehicle is present in."""
-    f = Fleet(load_rules(), names, dt=scenario.traffic.dt, road=scenario.road)
+    f = Fleet(load_rules(), names, dt=scenario.traffic.dt, road=scenario.road, rotated=rotated)
     out: dict[str, dict[int, list]] = {name: defaultdict(list) for name in f.names}
     for frame in fleet_frames(scenario):
         for name, values in f.step(frame).items():
@@ -65,3 +65,16 @@ def test_a_rule_a_fleet_cannot_keep_is_refused(tmp_path, rule, why):
     name = rule.split()[1]
     with pytest.raises(UsageError, match=why):
         Fleet(load_rules(path), [name], dt=0.04, road=recording(0).road)
+
+
+def test_a_highd_recording_is_judged_with_its_recorded_boxes(tmp_path):
+    """Read back from highD, the rows carry the drone's boxes: the fleet takes them as footprints."""
+    from stlkit.traffic.highd import read_recording, write_recording
+
+    write_recording(generated(GeneratorConfig(duration=5.0, seed=4, cut_ins=0.9, density=24.0), 1),
+                    tmp_path / "01_tracks.csv")
+    sc = read_recording(tmp_path / "01_tracks.csv")[1]
+    assert sc.traffic.box is not None
+    _, values = fleet_traces(sc, rotated=False)
+    for v in check(sc, load_rules()):
+        np.testing.assert_array_equal(values[v.rule][v.ego], v.trace)
