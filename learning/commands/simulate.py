@@ -153,7 +153,7 @@ def run(args) -> int:
         raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
     if not args.time_limit > 0:
         raise UsageError(f"--time-limit must be positive, got {args.time_limit}")
-    if args.value_budget is not None and not args.value_budget >= 0 or args.value_budget == float("inf"):
+    if args.value_budget is not None and not 0 <= args.value_budget < float("inf"):
         raise UsageError(f"--value-budget must be a finite cost of 0 or more, got {args.value_budget}")
     config = _planner_config(args)
 
