@@ -212,12 +212,19 @@ def from_frenet(t, s, s_d, s_dd, s_ddd, d, d_d, d_dd, d_ddd, end_time, target_sp
                       end_time=end_time, target_speed=target_speed, target_d=target_d)
 
 
+#: The most the fallback moves sideways per metre it rolls (a heading of about 6° on average).
+FALLBACK_SLOPE = 0.1
+
+
 def brake_in_lane(state: FrenetState, road: Road, config: PlannerConfig = PlannerConfig()) -> Candidates:
     """The emergency manoeuvre, a batch of one: brake to a stop, steering back to the current lane centre.
 
     Longitudinally a constant deceleration `fallback_deceleration` until standstill, then standing
     still. Laterally a quintic to the centre of the lane that holds the ego's centre now, finished by
-    the time the ego stops (but taking at least `t_min`), so it never slides sideways while standing.
+    the time the ego stops (rounded up to a sample), so it never slides sideways while standing: the
+    heading of a sideways motion at standstill is ±90°, which turns the ego's box across the road.
+    The ego moves towards the centre at most FALLBACK_SLOPE of the distance it rolls, so that a slow
+    ego, which stops within a metre, does not swerve.
     """
     t = config.times  # (K,)
     v0 = max(state.s_d, 0.0)
@@ -228,9 +235,10 @@ def brake_in_lane(state: FrenetState, road: Road, config: PlannerConfig = Planne
     s_d = np.maximum(v0 - decel * tc, 0.0)
     s_dd = np.where(t < t_stop, -decel, 0.0)
     lane = int(np.clip(road.lane_of(state.d), 0, road.num_lanes - 1))
-    target = road.centres[lane]
-    steps = np.clip(np.ceil(t_stop / config.dt - 1e-9), round(config.t_min / config.dt), config.steps)
+    steps = np.clip(np.ceil(t_stop / config.dt - 1e-9), 1, config.steps)
     T = steps * config.dt
+    reach = FALLBACK_SLOPE * (s[-1] - state.s)  # [m] sideways, at most
+    target = state.d + np.clip(road.centres[lane] - state.d, -reach, reach)
     lat = evaluate(quintic(state.d, state.d_d, state.d_dd, target, T)[None, :], np.array([T]), t)  # (4, 1, K)
     return from_frenet(t, s[None], s_d[None], s_dd[None], np.zeros((1, len(t))), *lat,
                        end_time=np.array([T]), target_speed=np.array([0.0]), target_d=np.array([target]))
@@ -246,8 +254,9 @@ def planar_kinematics(x_d, x_dd, y_d, y_dd, eps: float = 1e-9):
     sign = np.where(x_d < 0.0, -1.0, 1.0)
     speed2 = x_d * x_d + y_d * y_d
     v = sign * np.sqrt(speed2)
-    heading = np.arctan2(sign * y_d, sign * x_d)
     moving = speed2 > eps * eps
+    # at standstill a rounding residue of the velocity would point the heading anywhere, ±90° included
+    heading = np.where(moving, np.arctan2(sign * y_d, sign * x_d), 0.0)
     safe_v = np.where(moving, v, 1.0)
     a = np.where(moving, (x_d * x_dd + y_d * y_dd) / safe_v, x_dd)  # at standstill: starting forwards or backwards
     yaw_rate = np.where(moving, (x_d * y_dd - y_d * x_dd) / np.where(moving, speed2, 1.0), 0.0)

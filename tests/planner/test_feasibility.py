@@ -46,7 +46,7 @@ def direct(c, b, road, cfg):
         delta = math.atan(cfg.wheelbase * kappa)  # steering angle of the single-track model
         if abs(kappa_dot) > cfg.steering_rate_max / (cfg.wheelbase * math.cos(delta) ** 2) + TOL:
             broken.add("curvature_rate")
-        h = math.atan2(vy, vx) if vx >= 0 else math.atan2(-vy, -vx)
+        h = 0.0 if vx * vx + vy * vy <= 1e-18 else math.atan2(vy, vx) if vx >= 0 else math.atan2(-vy, -vx)  # standstill: 0
         corners_y = [c.y[b, k] + sx * 0.5 * cfg.length * math.sin(h) + sy * 0.5 * cfg.width * math.cos(h)
                      for sx in (-1, 1) for sy in (-1, 1)]
         if min(corners_y) < road.bounds[0] - TOL or max(corners_y) > road.bounds[-1] + TOL:

@@ -9,6 +9,7 @@ from stlkit.planner.lattice import (
     SAMPLES_PER_LEVEL,
     FrenetState,
     PlannerConfig,
+    FALLBACK_SLOPE,
     brake_in_lane,
     end_times,
     lateral_targets,
@@ -116,7 +117,7 @@ def test_take_and_state_at():
     assert (s.s, s.d_d) == (c.s[7, 5], c.d_d[7, 5])
 
 
-@pytest.mark.parametrize("v0, d0", [(25.0, 4.4), (3.0, 1.0), (0.0, 6.0)])
+@pytest.mark.parametrize("v0, d0", [(25.0, 4.4), (3.0, 1.0), (0.2, 5.63), (0.0, 6.0)])
 def test_brake_in_lane_stops_and_returns_to_the_lane_centre(v0, d0):
     cfg = PlannerConfig()
     c = brake_in_lane(FrenetState(0.0, v0, 0.0, d0, 0.3, 0.0), THREE_LANES, cfg)
@@ -125,8 +126,16 @@ def test_brake_in_lane_stops_and_returns_to_the_lane_centre(v0, d0):
     np.testing.assert_allclose(c.s_d[0, 0], v0)
     decel = -np.diff(c.s_d[0]) / cfg.dt
     assert np.all(decel <= cfg.fallback_deceleration + 1e-9)
+    t_stop = v0 / cfg.fallback_deceleration
     centre = THREE_LANES.centres[THREE_LANES.lane_of(d0)]
-    np.testing.assert_allclose(c.d[0, -1], centre, atol=1e-9)
+    rolled = c.s[0, -1] - c.s[0, 0]
+    if abs(centre - d0) <= FALLBACK_SLOPE * rolled:  # rolling far enough to steer back to the centre
+        np.testing.assert_allclose(c.d[0, -1], centre, atol=1e-9)
+    else:  # as far towards it as FALLBACK_SLOPE lets it
+        np.testing.assert_allclose(c.d[0, -1], d0 + np.sign(centre - d0) * FALLBACK_SLOPE * rolled, atol=1e-9)
+    standing = c.t[0] >= np.ceil(t_stop / cfg.dt - 1e-9) * cfg.dt - 1e-9  # (K,) from the sample it stands at on
+    np.testing.assert_allclose(c.d_d[0, standing][1:] if v0 == 0 else c.d_d[0, standing], 0.0, atol=1e-9)
+    assert np.all(np.abs(c.heading[0, 1:]) < 0.5)  # never turned across the road
     if v0 / cfg.fallback_deceleration < cfg.horizon:
         stop = c.s_d[0] <= 1e-12
         np.testing.assert_allclose(c.s[0, stop], v0**2 / (2 * cfg.fallback_deceleration))
