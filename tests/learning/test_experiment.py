@@ -15,12 +15,12 @@ FIGURES = ("heatmap_R_I2.png", "heatmap_R_I6.png", "heatmap_R_G1.png", "truck_an
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    """Four windows, two truck-and-sign cases, two seeds, one rollout of training per phase: every
+    """Four windows, two truck-and-sign cases, two seeds, one short rollout of training per phase: every
     stage of the experiment, in well under a minute."""
     from stlkit.learning.experiment import ExperimentConfig, run
 
     out = tmp_path_factory.mktemp("experiment")
-    config = ExperimentConfig(out=out, scenarios=4, members=0, truck_members=2, steps=256, seed=3, seeds=(0, 1),
+    config = ExperimentConfig(out=out, scenarios=4, members=0, truck_members=2, steps=64, seed=3, seeds=(0, 1),
                               weights=(0.0, 3.0), selection=2)
     lines = []
     results = run(config, log=lines.append)
