@@ -19,10 +19,14 @@ from pathlib import Path
 from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.world import Scenario
 
-__all__ = ["FOLDER", "generated"]
+__all__ = ["FOLDER", "SHORT_WARM_UP", "generated"]
 
 #: The environment variable naming this run's folder of generated recordings.
 FOLDER = "STLKIT_TEST_RECORDINGS"
+
+#: [s] of warm-up for the traffic of tests that need some traffic, not steady traffic: a few
+#: seconds of recording cost less than the minute of warm-up before them.
+SHORT_WARM_UP = 10.0
 
 
 def generated(config: GeneratorConfig, recording_id: int = 1) -> list[Scenario]:

@@ -31,7 +31,6 @@ def run(args) -> int:
 
     from stlkit.errors import UsageError
     from stlkit.traffic.generator import GeneratorConfig, generate_recording
-    from stlkit.traffic.generator.simulate import WARM_UP
     from stlkit.traffic.highd import recording_paths, write_recording
 
     if not 1 <= args.recordings <= 99:
@@ -56,7 +55,7 @@ def run(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise UsageError(f"OUT_DIR {str(out)!r}: cannot make the folder: {err.strerror}") from None
-    bar = _progress(args.recordings * 2 * (WARM_UP + config.duration), quiet=args.quiet or not sys.stderr.isatty())
+    bar = _progress(args.recordings * 2 * (config.warm_up + config.duration), quiet=args.quiet or not sys.stderr.isatty())
     try:
         for k in range(1, args.recordings + 1):
             scenarios = generate_recording(config, k, progress=bar.update if bar else None)

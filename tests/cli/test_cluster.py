@@ -10,7 +10,7 @@ import pytest
 from stlkit.cli import main
 from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.highd import write_recording
-from tests.recordings import generated
+from tests.recordings import SHORT_WARM_UP, generated
 
 distributed = pytest.importorskip("dask.distributed")
 
@@ -19,7 +19,7 @@ distributed = pytest.importorskip("dask.distributed")
 def folder(tmp_path_factory):
     out = tmp_path_factory.mktemp("recordings")
     for n in (1, 2):
-        write_recording(generated(GeneratorConfig(duration=8.0, seed=n), n), out / f"0{n}_tracks.csv")
+        write_recording(generated(GeneratorConfig(duration=8.0, seed=n, warm_up=SHORT_WARM_UP), n), out / f"0{n}_tracks.csv")
     return out
 
 
@@ -45,7 +45,7 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch
     from stlkit.traffic import cluster
 
     folder = tmp_path
-    write_recording(generated(GeneratorConfig(duration=1.0, seed=1), 1), folder / "01_tracks.csv")
+    write_recording(generated(GeneratorConfig(duration=1.0, seed=1, warm_up=SHORT_WARM_UP), 1), folder / "01_tracks.csv")
 
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 0.5)
     assert main(["check", str(folder), "--scheduler", "tcp://127.0.0.1:9", "--quiet"]) == 2

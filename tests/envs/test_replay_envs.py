@@ -8,13 +8,13 @@ pytest.importorskip("torch")
 
 import stlkit.envs  # noqa: E402  registers the environments
 from stlkit.traffic.generator import GeneratorConfig  # noqa: E402
-from tests.recordings import generated  # noqa: E402
+from tests.recordings import SHORT_WARM_UP, generated  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def recording():
     """Half a minute of dense generated traffic with slow trucks, one driving direction."""
-    return generated(GeneratorConfig(duration=30.0, seed=3, density=20.0, slow_trucks=0.5), 1)[0]
+    return generated(GeneratorConfig(duration=30.0, seed=3, density=20.0, slow_trucks=0.5, warm_up=SHORT_WARM_UP), 1)[0]
 
 
 @pytest.mark.parametrize("env_id", list(stlkit.envs.ENV_IDS))
@@ -67,7 +67,7 @@ def test_observation_layout_and_render(recording):
 
 
 def test_a_discrete_lane_change_reaches_the_lane_and_the_speed_level():
-    light = generated(GeneratorConfig(duration=30.0, seed=1, density=6.0), 1)[0]
+    light = generated(GeneratorConfig(duration=30.0, seed=1, density=6.0, warm_up=SHORT_WARM_UP), 1)[0]
     env = gymnasium.make("stlkit/Replay-v0", recording=light, speed_levels=(10.0, 20.0), graph=False)
     man = env.unwrapped.maneuvers
     assert env.action_space.n == 6 and man.describe(3) == "left @ 20 m/s" and man.describe(4) == "right @ 10 m/s"

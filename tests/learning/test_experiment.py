@@ -13,6 +13,18 @@ from stlkit.traffic.world import Road
 FIGURES = ("heatmap_R_I2.png", "heatmap_R_I6.png", "heatmap_R_G1.png", "truck_and_sign.png")
 
 
+@pytest.fixture(scope="module", autouse=True)
+def windows_simulated_once():
+    """Every run of the experiment generates its windows' traffic, and this module runs it several
+    times over the same windows: the test run's recordings (`tests.recordings`) simulate each once."""
+    from stlkit.learning import experiment_set
+    from tests.recordings import generated
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(experiment_set, "generate_recording", generated)
+        yield
+
+
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """Four windows, two truck-and-sign cases, two seeds, one short rollout of training per phase: every

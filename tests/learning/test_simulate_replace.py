@@ -12,14 +12,14 @@ from stlkit.planner.sim import EnvConfig, ReplayEnv
 from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.io import read_plain, read_scenarios, write_recording
 from stlkit.traffic.world import CHANNELS, EGO_LENGTH, EGO_WIDTH
-from tests.recordings import generated
+from tests.recordings import SHORT_WARM_UP, generated
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     """A generated highD recording (15 s), and the vehicle of direction 1 recorded longest (not the largest id)."""
     folder = tmp_path_factory.mktemp("rec")
-    write_recording(generated(GeneratorConfig(duration=15.0, seed=3), 1), folder / "01_tracks.csv")
+    write_recording(generated(GeneratorConfig(duration=15.0, seed=3, warm_up=SHORT_WARM_UP), 1), folder / "01_tracks.csv")
     path = folder / "01_tracks.csv"
     tr = read_scenarios(path)[0].traffic
     k = int(np.argmax(np.where(tr.ids < tr.ids.max(), tr.count, 0)))

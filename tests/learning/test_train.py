@@ -31,6 +31,7 @@ def metrics(run):
     return [{k: v for k, v in r.items() if k != "steps_per_second"} for r in read_metrics(run / "metrics.csv")]
 
 
+@pytest.mark.slow  # a training run
 def test_a_tiny_run_writes_the_run_folder(traffic, tmp_path):
     run = train(Args(steps=64, out=tmp_path / "run", **SMALL), traffic, progress=False)
     assert run == tmp_path / "run"
@@ -74,6 +75,7 @@ def test_resuming_an_interrupted_run_gives_the_metrics_of_an_uninterrupted_one(t
     assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
 
 
+@pytest.mark.slow  # a training run
 def test_a_checkpoint_from_before_an_option_existed_resumes_at_its_default(traffic, tmp_path):
     run = train(Args(steps=32, out=tmp_path / "run", **SMALL), traffic, progress=False)
     from stlkit.learning.checkpoint import _digest
@@ -90,12 +92,14 @@ def test_a_checkpoint_from_before_an_option_existed_resumes_at_its_default(traff
     assert [r["step"] for r in metrics(run)] == ["32", "64"]
 
 
+@pytest.mark.slow  # a training run
 def test_a_resumed_run_can_be_extended(traffic, tmp_path):
     run = train(Args(steps=32, out=tmp_path / "run", **SMALL), traffic, progress=False)
     train(Args(steps=64, out=run, resume=True, **SMALL), traffic, progress=False)
     assert [r["step"] for r in metrics(run)] == ["32", "64"]
 
 
+@pytest.mark.slow  # a training run
 def test_corrupt_foreign_and_missing_checkpoints_are_refused(traffic, tmp_path):
     run = train(Args(steps=32, out=tmp_path / "run", **SMALL), traffic, progress=False)
     with pytest.raises(UsageError, match="already holds a run"):
@@ -112,6 +116,7 @@ def test_corrupt_foreign_and_missing_checkpoints_are_refused(traffic, tmp_path):
         train(Args(steps=64, out=run, resume=True, **SMALL), traffic, progress=False)
 
 
+@pytest.mark.slow  # a training run
 def test_a_run_that_never_reached_a_checkpoint_starts_afresh(traffic, tmp_path):
     # Killed before its first checkpoint: metrics.csv, config.json and a half-written checkpoint.
     run = tmp_path / "run"
@@ -157,6 +162,7 @@ def test_a_toy_value_that_the_state_explains_is_learnt_quickly(tmp_path):
     assert ev[0] < 0.5 and np.mean(ev[-4:]) > 0.85, ev  # one update's figure swings by ±0.05
 
 
+@pytest.mark.slow  # a training run
 def test_a_teacher_drives_after_a_roll_in_and_only_its_part_is_learnt(traffic, tmp_path, monkeypatch):
     """With --teacher-horizon the actor (here the rule-book planner with 3 s) rolls each episode in and
     the 8 s rule-book planner drives on; the transitions of a rollout all follow the roll-in."""
@@ -180,6 +186,7 @@ def test_a_teacher_drives_after_a_roll_in_and_only_its_part_is_learnt(traffic, t
     assert len(read_metrics(run / "metrics.csv")) == 2
 
 
+@pytest.mark.slow  # a training run
 def test_exploration_follows_valid_candidates_and_the_seed(traffic, tmp_path):
     a = train(Args(steps=64, out=tmp_path / "a", explore=0.5, **SMALL), traffic, progress=False)
     b = train(Args(steps=64, out=tmp_path / "b", explore=0.5, **SMALL), traffic, progress=False)
@@ -187,6 +194,7 @@ def test_exploration_follows_valid_candidates_and_the_seed(traffic, tmp_path):
     assert metrics(a) == metrics(b) and metrics(a) != metrics(c)
 
 
+@pytest.mark.slow  # a training run
 def test_the_best_continuation_learns_each_planning_instant_from_its_candidates(traffic, tmp_path, monkeypatch):
     """With --backup best, each update fits the planning instants since the last checkpoint to the backed-up
     targets they were given when they were driven."""

@@ -99,7 +99,7 @@ def test_vehicles_entering_later_enter_at_their_recorded_entry_state():
 
 @pytest.fixture(scope="module")
 def traffic():
-    return generated(GeneratorConfig(duration=45.0, seed=5, density=20.0, slow_trucks=0.5), 1)
+    return generated(GeneratorConfig(duration=60.0, seed=5, density=20.0, slow_trucks=0.5), 1)  # as the other planner tests
 
 
 def test_reactive_episodes_repeat_with_the_seed_and_write_a_valid_episode(traffic):

@@ -13,10 +13,10 @@ from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.plaincsv import read_plain, write_plain
 from stlkit.traffic.traces import ego_trace
 from stlkit.traffic.world import Scenario, Traffic
-from tests.recordings import generated as generated_recording
+from tests.recordings import SHORT_WARM_UP, generated as generated_recording
 
 # A minute of traffic with many cut-ins: lane changes, hence headings away from 0.
-CONFIG = GeneratorConfig(duration=30.0, seed=4, cut_ins=0.8, density=20.0)
+CONFIG = GeneratorConfig(duration=30.0, seed=4, cut_ins=0.8, density=20.0, warm_up=SHORT_WARM_UP)
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +82,7 @@ def test_a_plain_file_without_boxes_rotates_its_rectangles(generated, tmp_path):
 
 
 def _with_box_columns(tmp_path, header_edit, cell_edit=None):
-    s = generated_recording(GeneratorConfig(duration=5.0, seed=1))[1]
+    s = generated_recording(GeneratorConfig(duration=5.0, seed=1, warm_up=SHORT_WARM_UP))[1]
     s = Scenario(s.road, Traffic(**{**s.traffic.__dict__, "box": drone_box(s.traffic)}), s.source)
     write_plain(s, tmp_path / "b.csv")
     lines = (tmp_path / "b.csv").read_text().splitlines()

@@ -20,9 +20,9 @@ from tests.traffic.commonroad_build import LANE, Builder, bent_copy, circle  # n
 def generated():
     """8 s of generated highD-like traffic, both directions."""
     from stlkit.traffic.generator import GeneratorConfig
-    from tests.recordings import generated
+    from tests.recordings import SHORT_WARM_UP, generated
 
-    return generated(GeneratorConfig(duration=8.0, seed=3, slow_trucks=0.5), 1)
+    return generated(GeneratorConfig(duration=8.0, seed=3, slow_trucks=0.5, warm_up=SHORT_WARM_UP), 1)
 
 
 def straight_file(tmp_path, dt=0.1):

@@ -18,7 +18,7 @@ from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.rulefiles import builtin_rules_dir, load_rules
 from stlkit.traffic.traces import ego_trace
 from tests.examples import examples
-from tests.recordings import generated
+from tests.recordings import SHORT_WARM_UP, generated
 
 OWN = """
 rule CLOSE "a past window over the others, arithmetic of the input's columns" (test):
@@ -31,7 +31,7 @@ rule SLOW "the ego alone, and a previous sample" (test):
 
 @functools.lru_cache(maxsize=None)
 def recording(seed: int):
-    config = GeneratorConfig(duration=25.0, lanes=3, density=24.0, cut_ins=0.6, seed=seed)
+    config = GeneratorConfig(duration=25.0, lanes=3, density=24.0, cut_ins=0.6, seed=seed, warm_up=SHORT_WARM_UP)
     return generated(config, 1)
 
 

@@ -15,11 +15,11 @@ from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.monitor import check
 from stlkit.traffic.rulefiles import load_rules
 from tests.examples import examples
-from tests.recordings import generated
+from tests.recordings import SHORT_WARM_UP, generated
 
 
 def recording(seed: int):
-    config = GeneratorConfig(duration=5.0, lanes=3, density=24.0, cut_ins=0.9, congested_left=6.0, seed=seed)
+    config = GeneratorConfig(duration=5.0, lanes=3, density=24.0, cut_ins=0.9, congested_left=6.0, seed=seed, warm_up=SHORT_WARM_UP)
     return generated(config, 1)[1]
 
 
@@ -71,7 +71,7 @@ def test_a_highd_recording_is_judged_with_its_recorded_boxes(tmp_path):
     """Read back from highD, the rows carry the drone's boxes: the fleet takes them as footprints."""
     from stlkit.traffic.highd import read_recording, write_recording
 
-    write_recording(generated(GeneratorConfig(duration=5.0, seed=4, cut_ins=0.9, density=24.0), 1),
+    write_recording(generated(GeneratorConfig(duration=5.0, seed=4, cut_ins=0.9, density=24.0, warm_up=SHORT_WARM_UP), 1),
                     tmp_path / "01_tracks.csv")
     sc = read_recording(tmp_path / "01_tracks.csv")[1]
     assert sc.traffic.box is not None

@@ -246,7 +246,8 @@ def test_hard_braking_happens_in_front_of_a_follower():
     {"lanes": 4}, {"lanes": 1}, {"lanes": 2.0}, {"duration": 0.0}, {"duration": float("nan")},
     {"density": 0.0}, {"density": -3.0}, {"density": float("inf")}, {"truck_share": 1.5}, {"slow_trucks": -0.1},
     {"cut_ins": 2.0}, {"congested_left": 0.0}, {"congested_left": float("nan")}, {"hard_braking": -1.0},
-    {"seed": -1}, {"seed": 1.5}, {"length": 50.0}, {"lane_width": 5.0}, {"truck_share": True}])
+    {"seed": -1}, {"seed": 1.5}, {"length": 50.0}, {"lane_width": 5.0}, {"truck_share": True},
+    {"warm_up": -0.2}, {"warm_up": 3600.2}, {"warm_up": float("nan")}])
 def test_bad_options_are_rejected(bad):
     with pytest.raises(UsageError):
         GeneratorConfig(**bad)

@@ -17,7 +17,7 @@ from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.rulefiles import load_rules
 from stlkit.traffic.shared import shareable_quantifiers
 from tests.examples import examples
-from tests.recordings import generated
+from tests.recordings import SHORT_WARM_UP, generated
 
 RULES = """
 param v_slow = 12 m/s
@@ -43,7 +43,7 @@ def rules(tmp_path_factory):
 
 @functools.lru_cache(maxsize=None)
 def recording(seed: int):
-    config = GeneratorConfig(duration=10.0, lanes=3, density=26.0, congested_left=5.0, cut_ins=0.6, seed=seed)
+    config = GeneratorConfig(duration=10.0, lanes=3, density=26.0, congested_left=5.0, cut_ins=0.6, seed=seed, warm_up=SHORT_WARM_UP)
     return generated(config, 1)
 
 

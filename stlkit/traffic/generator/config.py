@@ -51,6 +51,10 @@ class GeneratorConfig:
     """[m] length of the recorded section."""
     lane_width: float | None = None
     """[m] lane width; None: drawn per recording from [3.6, 4.0]."""
+    warm_up: float = 60.0
+    """[s] simulated before the recording starts. The road starts full of vehicles placed as a
+    column at the speed of the slowest ahead; a minute of driving sorts them into the lanes and
+    gaps of steady traffic. A shorter warm-up is quicker where any traffic will do."""
 
     def __post_init__(self) -> None:
         _check(isinstance(self.lanes, int) and self.lanes in (2, 3), f"lanes must be 2 or 3, got {self.lanes!r}")
@@ -70,6 +74,8 @@ class GeneratorConfig:
                f"length must be in [100, 2000] m, got {self.length!r}")
         _check(self.lane_width is None or (_finite(self.lane_width) and 3.0 <= self.lane_width <= 4.5),
                f"lane_width must be in [3.0, 4.5] m, got {self.lane_width!r}")
+        _check(_finite(self.warm_up) and 0 <= self.warm_up <= 3600,
+               f"warm_up must be in [0, 3600] s, got {self.warm_up!r}")
 
     def as_dict(self) -> dict:
         return asdict(self)

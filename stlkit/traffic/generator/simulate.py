@@ -30,7 +30,6 @@ from stlkit.traffic.world import Road
 STEP = 0.2  # [s] simulation step: 5 frames at 25 Hz, so frames fall on known polynomials
 UPSTREAM = 500.0  # [m] road before the section
 DOWNSTREAM = 150.0  # [m] road after the section
-WARM_UP = 60.0  # [s] simulated before the recording starts, so that it starts in steady traffic
 COOL_DOWN = 3.0  # [s] after a lane change ends before the next may start
 V_CRIT = 60.0 / 3.6  # [m/s] left-lane speed below which passing on the right is allowed (StVO §7)
 _STRIDE = 1e5  # [m] lane spacing of the (lane, x) sort key; far more than any road is long
@@ -64,7 +63,7 @@ def simulate(config: GeneratorConfig, road: Road, rng: np.random.Generator,
     when given, is called after every step with the simulated seconds of that step.
     """
     n_steps = math.ceil(config.duration / STEP - 1e-9)
-    warm_steps = round(WARM_UP / STEP)
+    warm_steps = round(config.warm_up / STEP)
     span = UPSTREAM + (road.x_max - road.x_min) + DOWNSTREAM
     fleet = draw_fleet(rng, config, -warm_steps * STEP, n_steps * STEP, span)
     sim = Simulation(fleet, road, config.hard_braking, rng)
