@@ -26,7 +26,7 @@ import numpy as np
 from stlkit.errors import UsageError
 from stlkit.lang.program import RuleSet
 from stlkit.lang.registry import LazySignals, Trace
-from stlkit.traffic.online import Monitor, _vehicles, block_signals, vehicles_at
+from stlkit.traffic.online import Monitor, block_signals, frame_vehicles, vehicles_at
 from stlkit.traffic.world import Road
 
 __all__ = ["Fleet"]
@@ -56,7 +56,7 @@ class Fleet(Monitor):
         """Take the newest frame; each rule's robustness at it for every vehicle, (N,) in the given order."""
         self.frame += 1
         col = self.frame % self._K
-        ids, values = _vehicles(vehicles)
+        ids, values = frame_vehicles(vehicles)
         slots = self._place(ids, values, col)  # (E,)
         if not len(ids):
             return {name: np.zeros(0) for name in self.names}

@@ -112,7 +112,7 @@ class Monitor:
         self.frame += 1
         col = self.frame % self._K
         self._ego[:, col] = _fields(ego, "the ego")
-        ids, values = _vehicles(others)
+        ids, values = frame_vehicles(others)
         self._place(ids, values, col)
         traces: dict[tuple[int, bool], Trace] = {}  # rules with windows of one length share a trace and its signals
         return {rule.name: self._value(rule, traces) for rule in self._compiled}
@@ -216,8 +216,9 @@ def _field(frame: Mapping, name: str, who: str):
     raise UsageError(f"{who} lacks {name!r}; a frame gives {', '.join(FRAME_FIELDS)}")
 
 
-def _vehicles(others: Mapping[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
-    """The ids (N,) and fields (C, N) of the other vehicles of a frame."""
+def frame_vehicles(others: Mapping[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """The ids (N,) and fields (C, N, FRAME_FIELDS' order) of the vehicles of a frame, checked: the
+    monitor reads the ego's others with it, the fleet every vehicle."""
     if not others:
         return np.zeros(0, dtype=np.int64), np.zeros((len(FRAME_FIELDS), 0))
     if "id" not in others:
