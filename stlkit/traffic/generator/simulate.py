@@ -94,6 +94,16 @@ class LaneIndex:
         """The nearest vehicle strictly behind x [m] in each lane, −1 for none, shape (n,)."""
         return self._at(np.searchsorted(self.key, lane * _STRIDE + x, side="left") - 1, lane)
 
+    def ahead_each(self, *queries: tuple[np.ndarray, np.ndarray]) -> list[np.ndarray]:
+        """`ahead` of several (lane, x) queries in one search: the same values as one call each."""
+        lanes, xs = zip(*queries)
+        return np.split(self.ahead(np.concatenate(lanes), np.concatenate(xs)), np.cumsum([len(x) for x in xs])[:-1])
+
+    def behind_each(self, *queries: tuple[np.ndarray, np.ndarray]) -> list[np.ndarray]:
+        """`behind` of several (lane, x) queries in one search: the same values as one call each."""
+        lanes, xs = zip(*queries)
+        return np.split(self.behind(np.concatenate(lanes), np.concatenate(xs)), np.cumsum([len(x) for x in xs])[:-1])
+
     def _at(self, j: np.ndarray, lane: np.ndarray) -> np.ndarray:
         if len(self.key) == 0:
             return np.full(np.shape(j), -1)
@@ -179,13 +189,11 @@ class Simulation:
         v_last = np.where(seen, on.v[lj], 0.0)
         a_last = np.where(seen, on.acc[lj], f.a_max[rows])
 
-        def accel(v: np.ndarray) -> np.ndarray:
-            return idm.acceleration(v, f.v0[rows], f.T[rows], f.s0[rows], f.a_max[rows], f.b[rows], gap,
-                                    v - v_last, a_last)
-
         v_follow = np.minimum(v_last, 0.9 * f.v0[rows])
-        fast = accel(f.v0[rows]) >= -0.5 * f.b[rows]
-        fits = fast | (accel(v_follow) >= 0.0)
+        v = np.stack([f.v0[rows], v_follow])  # (2, n): entering at the desired speed, or following
+        a = idm.acceleration(v, f.v0[rows], f.T[rows], f.s0[rows], f.a_max[rows], f.b[rows], gap, v - v_last, a_last)
+        fast = a[0] >= -0.5 * f.b[rows]
+        fits = fast | (a[1] >= 0.0)
         if not fits.any():
             return False
         v_in = np.where(fast, f.v0[rows], v_follow)
@@ -205,10 +213,11 @@ class Simulation:
         n = len(on)
         everyone = np.arange(n)
         self._start_braking(index, t)
-        lead = index.ahead(on.lane, on.x)
-        a = self._lane_accel(everyone, on.lane, lead, index)
         changing = np.flatnonzero(on.lane_from != on.lane)  # also follow the leader of the lane being left
-        behind_old = self._follow(changing, index.ahead(on.lane_from[changing], on.x[changing]))
+        lead, left, old_lead = index.ahead_each((on.lane, on.x), (on.lane + 1, on.x),
+                                                (on.lane_from[changing], on.x[changing]))
+        a, behind_left, behind_old = self._follow_each([(everyone, lead), (everyone, left), (changing, old_lead)])
+        a = self._keep_behind_slower_left(everyone, a, left, behind_left)
         a[changing] = np.minimum(a[changing], behind_old)
         braking = t < on.brake_until
         a = np.where(braking, np.minimum(a, -on.brake_decel), a)
@@ -251,16 +260,16 @@ class Simulation:
         bj, fj = np.where(has, back, 0), np.where(has, front, 0)
         return np.where(has, on.x[fj] - on.x[bj] - 0.5 * (on.length[fj] + on.length[bj]), np.inf)
 
-    def _lane_accel(self, c: np.ndarray, lane: np.ndarray, lead: np.ndarray, index: LaneIndex) -> np.ndarray:
-        """Acceleration [m/s²] of vehicles c driving in `lane` behind `lead`, shape (n,).
+    def _keep_behind_slower_left(self, c: np.ndarray, a: np.ndarray, left: np.ndarray,
+                                 behind_left: np.ndarray) -> np.ndarray:
+        """Acceleration [m/s²] of vehicles c, shape (n,), given `a`, the IDM's towards the leader of
+        their lane, and `behind_left`, the IDM's towards `left`, the leader of the lane to their left.
 
-        Besides the IDM towards the leader, a driver above V_CRIT does not pass a slower leader
-        of the lane to its left while that lane moves faster than V_CRIT: it brakes to that
-        leader's speed (at most comfortably), as the European rule asks.
+        A driver above V_CRIT does not pass a slower leader of the lane to its left while that lane
+        moves faster than V_CRIT: it brakes to that leader's speed (at most comfortably), as the
+        European rule asks.
         """
         on = self.on
-        left = index.ahead(lane + 1, on.x[c])
-        a, behind_left = self._follow_each([(c, lead), (c, left)])
         lj = np.where(left >= 0, left, 0)
         slower_left = (left >= 0) & (on.v[lj] > V_CRIT) & (on.v[c] > on.v[lj]) & (self._gap(c, left) > 0)
         limit = np.maximum(behind_left, -on.b[c])
@@ -275,12 +284,14 @@ class Simulation:
         if len(c) == 0:
             return
         m, x = target[c], on.x[c]
-        new_lead, new_follow = index.ahead(m, x), index.behind(m, x)
-        old_lead, old_follow = lead[c], index.behind(on.lane[c], x)
-        a_c_new = self._lane_accel(c, m, new_lead, index)
+        new_lead, new_left = index.ahead_each((m, x), (m + 1, x))
+        new_follow, old_follow = index.behind_each((m, x), (on.lane[c], x))
+        old_lead = lead[c]
         n_has, o_has = new_follow >= 0, old_follow >= 0
         nj, oj = np.where(n_has, new_follow, 0), np.where(o_has, old_follow, 0)
-        a_n, a_n_new, a_o, a_o_new = self._follow_each([(nj, new_lead), (nj, c), (oj, c), (oj, old_lead)])
+        a_c_new, behind_new_left, a_n, a_n_new, a_o, a_o_new = self._follow_each(
+            [(c, new_lead), (c, new_left), (nj, new_lead), (nj, c), (oj, c), (oj, old_lead)])
+        a_c_new = self._keep_behind_slower_left(c, a_c_new, new_left, behind_new_left)
         a_n, a_n_new = np.where(n_has, a_n, 0.0), np.where(n_has, a_n_new, 0.0)
         a_o, a_o_new = np.where(o_has, a_o, 0.0), np.where(o_has, a_o_new, 0.0)
         lj = np.where(new_lead >= 0, new_lead, 0)
