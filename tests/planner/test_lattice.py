@@ -6,10 +6,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stlkit.planner.lattice import (
+    FALLBACK_SLOPE,
     SAMPLES_PER_LEVEL,
     FrenetState,
     PlannerConfig,
-    FALLBACK_SLOPE,
     brake_in_lane,
     end_times,
     lateral_targets,

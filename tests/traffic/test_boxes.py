@@ -13,7 +13,8 @@ from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.plaincsv import read_plain, write_plain
 from stlkit.traffic.traces import ego_trace
 from stlkit.traffic.world import Scenario, Traffic
-from tests.recordings import SHORT_WARM_UP, generated as generated_recording
+from tests.recordings import SHORT_WARM_UP
+from tests.recordings import generated as generated_recording
 
 # A minute of traffic with many cut-ins: lane changes, hence headings away from 0.
 CONFIG = GeneratorConfig(duration=30.0, seed=4, cut_ins=0.8, density=20.0, warm_up=SHORT_WARM_UP)
