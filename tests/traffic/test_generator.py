@@ -18,6 +18,7 @@ from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.world import Scenario
 from tests.examples import examples
+from tests.recordings import SHORT_WARM_UP
 
 SHORT = 20.0  # [s] recorded per property example: enough traffic to test, cheap to simulate
 FEATURE = 60.0  # [s] recorded for the feature tests
@@ -129,7 +130,7 @@ def test_physics_holds_for_every_seed_and_option(config):
 @settings(max_examples=examples(3), deadline=None, phases=NO_SHRINK)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([2, 3]))
 def test_a_seed_gives_the_same_traffic_and_another_seed_other_traffic(seed, lanes):
-    config = GeneratorConfig(duration=8.0, lanes=lanes, seed=seed)
+    config = GeneratorConfig(duration=8.0, lanes=lanes, seed=seed, warm_up=SHORT_WARM_UP)
     a, b = generate_recording(config), generate_recording(config)
     c = generate_recording(dataclasses.replace(config, seed=seed + 1))
     for s, t in zip(a, b):
@@ -141,7 +142,7 @@ def test_a_seed_gives_the_same_traffic_and_another_seed_other_traffic(seed, lane
 
 
 def test_recording_k_does_not_depend_on_the_others():
-    config = GeneratorConfig(duration=5.0, seed=7)
+    config = GeneratorConfig(duration=5.0, seed=7, warm_up=SHORT_WARM_UP)
     third = generate_recording(config, 3)[0].traffic.x
     np.testing.assert_array_equal(generate_recording(config, 3)[0].traffic.x, third)
     assert not np.array_equal(generate_recording(config, 2)[0].traffic.x[:50], third[:50])
@@ -326,7 +327,7 @@ def reference_tracks(tracks: pd.DataFrame, markings: np.ndarray, x_range: tuple[
 
 
 def test_written_derived_columns_match_the_trajectories(tmp_path):
-    config = GeneratorConfig(duration=8.0, seed=21, cut_ins=0.5, density=20.0)
+    config = GeneratorConfig(duration=8.0, seed=21, cut_ins=0.5, density=20.0, warm_up=SHORT_WARM_UP)
     scenarios = generate_recording(config)
     path = tmp_path / "01_tracks.csv"
     write_recording(scenarios, path)
