@@ -15,12 +15,12 @@ from stlkit.traffic.generator import GeneratorConfig
 from stlkit.traffic.training import CLEARANCE, WINDOW, cut, cut_scenario, cut_scenarios, free_start
 from stlkit.traffic.world import CHANNELS, Road, Scenario, Sign, Traffic
 from tests.examples import examples
-from tests.recordings import generated
+from tests.recordings import SHORT_WARM_UP, generated
 
 
 @functools.lru_cache(maxsize=None)
 def recording(density: float) -> Scenario:
-    return generated(GeneratorConfig(duration=60.0, seed=8, density=density))[1]
+    return generated(GeneratorConfig(duration=60.0, seed=8, density=density, warm_up=SHORT_WARM_UP))[1]
 
 
 def box_distance(x: float, y: float, length: float, width: float, xs, ys, lengths, widths) -> np.ndarray:
