@@ -21,6 +21,9 @@ def add_arguments(p) -> None:
                         "2.78: congestion)")
     p.add_argument("--hard-braking", type=float, default=0.0, metavar="PER_MIN",
                    help="sudden hard braking events per minute and direction (default 0)")
+    p.add_argument("--warm-up", type=float, default=60.0, metavar="SEC",
+                   help="seconds simulated before the recording starts, so that it starts in steady traffic "
+                        "(default 60)")
     p.add_argument("--force", action="store_true", help="replace recordings that OUT_DIR already holds")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -39,7 +42,7 @@ def run(args) -> int:
         config = GeneratorConfig(duration=args.duration, lanes=args.lanes, density=args.density,
                                  truck_share=args.truck_share, seed=args.seed, slow_trucks=args.slow_trucks,
                                  cut_ins=args.cut_ins, congested_left=args.congested_left,
-                                 hard_braking=args.hard_braking)
+                                 hard_braking=args.hard_braking, warm_up=args.warm_up)
     except UsageError as err:  # "truck_share must be …" -> "--truck-share must be …"
         name, _, rest = err.message.partition(" ")
         raise UsageError(f"--{name.replace('_', '-')} {rest}") from None

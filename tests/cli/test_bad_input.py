@@ -6,8 +6,10 @@ import pytest
 
 from stlkit.cli import main
 from stlkit.traffic.files import replacing
+from tests.recordings import SHORT_WARM_UP
 
 SIGNALS = Path(__file__).resolve().parents[2] / "examples" / "signals.csv"
+QUICK = ("--warm-up", str(SHORT_WARM_UP))  # of `stlkit generate`, where any traffic will do
 
 
 def run(capsys, *argv):
@@ -17,12 +19,12 @@ def run(capsys, *argv):
 
 
 def test_generate_refuses_to_replace_recordings_without_force(capsys, tmp_path):
-    assert run(capsys, "generate", tmp_path, "--duration", "5", "--quiet")[0] == 0
+    assert run(capsys, "generate", tmp_path, "--duration", "5", "--quiet", *QUICK)[0] == 0
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
-    code, _, err = run(capsys, "generate", tmp_path, "--duration", "6", "--seed", "1", "--quiet")
+    code, _, err = run(capsys, "generate", tmp_path, "--duration", "6", "--seed", "1", "--quiet", *QUICK)
     assert code == 2 and "already holds 01_tracks.csv" in err and "--force" in err
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
-    assert run(capsys, "generate", tmp_path, "--duration", "6", "--seed", "1", "--quiet", "--force")[0] == 0
+    assert run(capsys, "generate", tmp_path, "--duration", "6", "--seed", "1", "--quiet", "--force", *QUICK)[0] == 0
     assert (tmp_path / "01_tracks.csv").read_bytes() != before["01_tracks.csv"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(before)  # no temporary file left
 
@@ -42,7 +44,7 @@ def test_a_write_that_fails_leaves_the_old_file_and_no_temporary(tmp_path):
 
 
 def test_jobs_are_capped_at_the_cores_and_top_must_not_be_negative(capsys, tmp_path):
-    run(capsys, "generate", tmp_path, "--duration", "4", "--quiet")
+    run(capsys, "generate", tmp_path, "--duration", "4", "--quiet", *QUICK)
     code, out, err = run(capsys, "check", tmp_path, "--jobs", "1000", "--quiet")
     assert code in (0, 1) and "--jobs 1000: using the" in err and "vehicles checked" in out
     code, _, err = run(capsys, "check", tmp_path, "--top", "-1")
@@ -76,7 +78,7 @@ def test_a_file_that_is_not_utf8_text_is_a_located_error(capsys, tmp_path):
 
 
 def test_params_and_numbers_must_be_finite(capsys, tmp_path):
-    run(capsys, "generate", tmp_path, "--duration", "4", "--quiet")
+    run(capsys, "generate", tmp_path, "--duration", "4", "--quiet", *QUICK)
     for value in ("nan", "inf", "1e999"):
         code, _, err = run(capsys, "check", tmp_path, "--param", f"t_c={value}")
         assert code == 2 and f"--param 't_c={value}': '{value}' is not a finite number" in err

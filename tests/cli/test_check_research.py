@@ -12,6 +12,7 @@ from stlkit.traffic.monitor import check
 from stlkit.traffic.plaincsv import write_plain
 from stlkit.traffic.report import COLUMNS, results_frame
 from stlkit.traffic.rulefiles import builtin_rules_dir, load_rules
+from tests.recordings import SHORT_WARM_UP
 
 OWN = """
 param t_h = 1 s                # [s] time headway
@@ -37,7 +38,8 @@ def run(capsys, *argv):
 @pytest.fixture(scope="module")
 def highd(tmp_path_factory):
     folder = tmp_path_factory.mktemp("highd")
-    assert main(["generate", str(folder), "--recordings", "1", "--duration", "20", "--seed", "3"]) == 0
+    assert main(["generate", str(folder), "--recordings", "1", "--duration", "20", "--seed", "3",
+                 "--warm-up", str(SHORT_WARM_UP)]) == 0
     return folder / "01_tracks.csv"
 
 

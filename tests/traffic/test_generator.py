@@ -257,7 +257,7 @@ def test_bad_options_are_rejected(bad):
 @pytest.mark.parametrize("argv, word", [
     (["--lanes", "4"], "--lanes"), (["--density", "-1"], "--density"), (["--truck-share", "2"], "--truck-share"),
     (["--congested-left", "0"], "--congested-left"), (["--recordings", "0"], "--recordings"),
-    (["--duration", "0"], "--duration")])
+    (["--duration", "0"], "--duration"), (["--warm-up", "-1"], "--warm-up")])
 def test_cli_rejects_bad_options_in_one_line(tmp_path, capsys, argv, word):
     assert main(["generate", str(tmp_path / "out"), *argv]) == 2
     err = capsys.readouterr().err.strip()
@@ -267,7 +267,7 @@ def test_cli_rejects_bad_options_in_one_line(tmp_path, capsys, argv, word):
 def test_cli_writes_numbered_highd_recordings(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["generate", str(out), "--recordings", "2", "--duration", "6", "--seed", "3", "--lanes", "2",
-                 "--quiet"]) == 0
+                 "--warm-up", str(SHORT_WARM_UP), "--quiet"]) == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == [f"{k:02d}_{n}.csv" for k in (1, 2) for n in ("recordingMeta", "tracks", "tracksMeta")]
     lines = capsys.readouterr().out.strip().splitlines()
