@@ -6,7 +6,7 @@ simulated eight times in one run. `generated` simulates a recording the first ti
 the run asks for it and leaves it in the run's folder (`FOLDER`, made by conftest and removed at
 the end of the run); later requests, from any process, read it back, and a process asking while
 another simulates it waits for that one. Outside a test run it simply simulates. The tests of the
-generator itself call the generator.
+generator's properties and determinism call the generator itself.
 """
 
 from __future__ import annotations

@@ -4,8 +4,6 @@ scenario feature is there to produce, and the highD files it writes."""
 from __future__ import annotations
 
 import dataclasses
-import functools
-
 import numpy as np
 import pandas as pd
 import pytest
@@ -18,15 +16,16 @@ from stlkit.traffic.generator import GeneratorConfig, generate_recording
 from stlkit.traffic.highd import read_recording, write_recording
 from stlkit.traffic.world import Scenario
 from tests.examples import examples
-from tests.recordings import SHORT_WARM_UP
+from tests.recordings import SHORT_WARM_UP, generated
 
 SHORT = 20.0  # [s] recorded per property example: enough traffic to test, cheap to simulate
 FEATURE = 60.0  # [s] recorded for the feature tests
 
 
-@functools.lru_cache(maxsize=None)
-def simulated(config: GeneratorConfig) -> tuple[Scenario, ...]:
-    return tuple(generate_recording(config))
+def simulated(config: GeneratorConfig) -> list[Scenario]:
+    """The feature tests' recordings, simulated once per test run (`tests.recordings`); the
+    properties and the determinism tests below call the generator itself."""
+    return generated(config)
 
 
 def dense(s: Scenario):
@@ -203,8 +202,8 @@ def close_cut_ins(s: Scenario, time_gap: float) -> int:
 
 
 def test_cut_ins_come_closer_than_anyone_else_would():
-    on = simulated(GeneratorConfig(duration=FEATURE, seed=4, cut_ins=0.6))
-    off = simulated(GeneratorConfig(duration=FEATURE, seed=4))
+    on = simulated(GeneratorConfig(duration=FEATURE, seed=11, cut_ins=0.6))
+    off = simulated(GeneratorConfig(duration=FEATURE, seed=11))  # as the trucks' test
     assert sum(close_cut_ins(s, 0.5) for s in on) > 0
     assert sum(close_cut_ins(s, 0.5) for s in off) == 0
 
@@ -223,8 +222,8 @@ def test_congested_left_lane_moves_at_its_speed_and_is_passed_on_the_right(speed
 
 
 def test_hard_braking_happens_in_front_of_a_follower():
-    on = simulated(GeneratorConfig(duration=FEATURE, seed=6, hard_braking=4.0))
-    off = simulated(GeneratorConfig(duration=FEATURE, seed=6))
+    on = simulated(GeneratorConfig(duration=FEATURE, seed=11, hard_braking=4.0))
+    off = simulated(GeneratorConfig(duration=FEATURE, seed=11))
     found = 0
     for s in on:
         d = dense(s)
