@@ -4,6 +4,7 @@ scenario feature is there to produce, and the highD files it writes."""
 from __future__ import annotations
 
 import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
