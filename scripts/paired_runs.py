@@ -6,6 +6,9 @@ of 360 × seeds have it in each run, in one run only, and the exact McNemar p. A
 broken where its seconds broken are above 0 (exact, whatever the rounding of the stored robustness).
 
     python scripts/paired_runs.py out/with_budget out/without_budget
+    python scripts/paired_runs.py out/after out/before --planner rulebook   # a baseline instead
+
+A baseline's held-out episodes are the same for every seed, so it is paired once.
 """
 
 from __future__ import annotations
@@ -28,18 +31,33 @@ def episodes(folder: Path, seed: int) -> dict[str, dict]:
     return {e["case"]: e for e in result["episodes"]}
 
 
+def baseline_episodes(folder: Path, name: str) -> dict[str, dict]:
+    """A baseline's held-out episodes, from all its parts, by case name."""
+    parts = sorted((folder / "baselines").glob(f"{name}_*of*.json"))
+    if not parts:
+        raise SystemExit(f"{folder}: no episodes of the baseline {name!r}")
+    return {e["case"]: e for p in parts for e in json.loads(p.read_text())["episodes"]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("first", type=Path, help="an experiment folder")
     parser.add_argument("second", type=Path, help="another, of the same episodes")
+    parser.add_argument("--planner", default="learned",
+                        help="learned (default: each seed's) or a baseline: baseline, rulebook, keep_right, oracle")
     args = parser.parse_args()
-    seeds = sorted({int(p.name) for p in (args.first / "seeds").iterdir() if (p / "result.json").exists()}
-                   & {int(p.name) for p in (args.second / "seeds").iterdir() if (p / "result.json").exists()})
     pairs = []
-    for s in seeds:  # a loop over a handful of seeds
-        a, b = episodes(args.first, s), episodes(args.second, s)
-        pairs += [(a[c], b[c]) for c in sorted(a)]
-    print(f"{len(pairs)} paired episodes, seeds {', '.join(map(str, seeds))}")
+    if args.planner == "learned":
+        seeds = sorted({int(p.name) for p in (args.first / "seeds").iterdir() if (p / "result.json").exists()}
+                       & {int(p.name) for p in (args.second / "seeds").iterdir() if (p / "result.json").exists()})
+        for s in seeds:  # a loop over a handful of seeds
+            a, b = episodes(args.first, s), episodes(args.second, s)
+            pairs += [(a[c], b[c]) for c in sorted(a)]
+        print(f"{len(pairs)} paired episodes, seeds {', '.join(map(str, seeds))}")
+    else:
+        a, b = baseline_episodes(args.first, args.planner), baseline_episodes(args.second, args.planner)
+        pairs = [(a[c], b[c]) for c in sorted(a)]
+        print(f"{len(pairs)} paired episodes of {args.planner}")
     print(f"{'outcome':<24} {'first':>6} {'second':>6} {'only 1st':>8} {'only 2nd':>8} {'McNemar p':>10}")
     for name, has in OUTCOMES.items():
         x = [(bool(has(a)), bool(has(b))) for a, b in pairs]
