@@ -96,13 +96,11 @@ class LaneIndex:
 
     def ahead_each(self, *queries: tuple[np.ndarray, np.ndarray]) -> list[np.ndarray]:
         """`ahead` of several (lane, x) queries in one search: the same values as one call each."""
-        lanes, xs = zip(*queries)
-        return np.split(self.ahead(np.concatenate(lanes), np.concatenate(xs)), np.cumsum([len(x) for x in xs])[:-1])
+        return _each(self.ahead, queries)
 
     def behind_each(self, *queries: tuple[np.ndarray, np.ndarray]) -> list[np.ndarray]:
         """`behind` of several (lane, x) queries in one search: the same values as one call each."""
-        lanes, xs = zip(*queries)
-        return np.split(self.behind(np.concatenate(lanes), np.concatenate(xs)), np.cumsum([len(x) for x in xs])[:-1])
+        return _each(self.behind, queries)
 
     def _at(self, j: np.ndarray, lane: np.ndarray) -> np.ndarray:
         if len(self.key) == 0:
@@ -110,6 +108,12 @@ class LaneIndex:
         jj = np.minimum(np.maximum(j, 0), len(self.key) - 1)  # np.clip, without its overhead per call
         hit = (j >= 0) & (j < len(self.key)) & (self.lane[jj] == lane)
         return np.where(hit, self.veh[jj], -1)
+
+
+def _each(find: Callable, queries: tuple[tuple[np.ndarray, np.ndarray], ...]) -> list[np.ndarray]:
+    """`find(lane, x)` of several queries in one call, split back into one result per query."""
+    lanes, xs = zip(*queries)
+    return np.split(find(np.concatenate(lanes), np.concatenate(xs)), np.cumsum([len(x) for x in xs])[:-1])
 
 
 class Simulation:
