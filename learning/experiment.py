@@ -519,10 +519,14 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     stages_s = sum(sum(r["wall_s"].values()) for r in runs.values()) + \
         sum(f.result()["wall_s"] for f in base.values()) + \
         (json.loads((out / WITHOUT).read_text())["wall_s"] if (out / WITHOUT).exists() else 0.0)
+    trained_before_s = training_found(runs)
     stored = kept and (out / TIMINGS).exists()  # a rerun of a finished run: its own times stand
     if stored:
         timings = _timings(json.loads((out / TIMINGS).read_text()))
-    elif any(found):  # resumed: the earlier runs' wall times are unknown, the stages' own are not
+    elif any(found) or trained_before_s:
+        # resumed: the earlier runs' wall times are unknown, the stages' own are not, nor the training
+        # times of critics trained before the stages that found them
+        stages_s += trained_before_s
         timings = {"seconds": {"cases_s": cases_s, "stages_in_one_process_s": stages_s},
                    "total_s": cases_s + stages_s / config.jobs, "resumed": True}
     else:
@@ -545,6 +549,19 @@ def run(config: ExperimentConfig, log: Callable[[str], None] = print) -> dict:
     for t in results["targets"]:
         log(f"  {'met    ' if t['met'] else 'NOT met'}  {t['target']}: {t['detail']}")
     return results
+
+
+def training_found(runs: dict) -> float:
+    """[s] The training that the seeds' stages did not time: a stage that finds its critics trained
+    (a phase finished before it, in an earlier run or another folder) spends no time training them,
+    so the phases' own training times, from their folders, are added where a stage took less. A
+    phase without its time counts 0 (the total stays a lower bound)."""
+    missing = 0.0
+    for r in runs.values():  # a loop over the seeds
+        own = sum(t["wall_s"] for t in r["training"].values()
+                  if isinstance(t["wall_s"], (int, float)) and math.isfinite(t["wall_s"]))
+        missing += max(own - r["wall_s"]["training"], 0.0)
+    return missing
 
 
 def _timings(stored: dict) -> dict:

@@ -205,8 +205,8 @@ def targets(summary: dict, total_s: float | None = None, at_least: bool = False,
     if total_s is not None:
         detail = f"{total_s / 60:.1f} min"
         if at_least:
-            detail = (f"at least {detail}: the run was resumed, so this is its stages' own times over {jobs} "
-                      "process(es), plus building the episodes")
+            detail = (f"at least {detail}: the run was resumed, so this is its stages' own times and its "
+                      f"critics' training times over {jobs} process(es), plus building the episodes")
         out.append({"target": "training and evaluation of all seeds <= 90 min",  # a lower bound shows no more than that
                     "met": bool(total_s <= BUDGET_S and not at_least), "detail": detail})
     return out

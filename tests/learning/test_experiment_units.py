@@ -241,6 +241,20 @@ def test_timings_written_before_a_run_could_be_resumed_read_as_a_whole_run():
     assert _timings(stored) == stored
 
 
+def test_critics_found_trained_add_their_own_training_time():
+    from stlkit.learning.experiment import training_found
+
+    def run(stage_s, *phases):
+        return {"wall_s": {"training": stage_s}, "training": {f"R{k}": {"wall_s": w} for k, w in enumerate(phases)}}
+
+    # seed 0 trained its critics in its stage (the stage took the phases' time and some more); seed 1
+    # found them trained (200 s + 250 s, from their folders); seed 2 found one without its time
+    assert training_found({0: run(460.0, 200.0, 250.0)}) == 0.0
+    assert training_found({0: run(460.0, 200.0, 250.0), 1: run(0.2, 200.0, 250.0)}) == pytest.approx(449.8)
+    assert training_found({2: run(0.0, None, 120.0)}) == 120.0
+    assert training_found({2: run(0.0, float("nan"), 120.0)}) == 120.0
+
+
 # --------------------------------------------------------------------------- the figures
 
 
