@@ -253,12 +253,13 @@ def train_phases(config: ExperimentConfig, seed: int, train: list[Case], folder:
     from stlkit.planner.plan import RULEBOOK_HORIZON
 
     out = {}
+    rollout = min(Args.rollout, config.steps)  # a phase shorter than a rollout is one rollout of its steps
     for k, rule in enumerate(config.phases):  # a loop over the three phases
         run = folder / "critics" / rule
         if not _finished(run, config.steps):
             traffic = training_traffic(train, rule)
             args = Args(rule=rule, steps=config.steps, out=run, seed=seed * 1000 + k, threads=config.threads,
-                        resume=(run / "checkpoint.pt").exists(), target=config.target, backup=config.backup, rulebook=True,
+                        rollout=rollout, resume=(run / "checkpoint.pt").exists(), target=config.target, backup=config.backup, rulebook=True,
                         horizon=RULEBOOK_HORIZON, value_weight=config.train_weight, explore=config.explore)
             start = time.perf_counter()
             run_phase(args, scenarios=traffic, progress=False)
