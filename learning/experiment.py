@@ -259,8 +259,9 @@ def train_phases(config: ExperimentConfig, seed: int, train: list[Case], folder:
         if not _finished(run, config.steps):
             traffic = training_traffic(train, rule)
             args = Args(rule=rule, steps=config.steps, out=run, seed=seed * 1000 + k, threads=config.threads,
-                        rollout=rollout, resume=(run / "checkpoint.pt").exists(), target=config.target, backup=config.backup, rulebook=True,
-                        horizon=RULEBOOK_HORIZON, value_weight=config.train_weight, explore=config.explore)
+                        rollout=rollout, resume=(run / "checkpoint.pt").exists(), target=config.target,
+                        backup=config.backup, rulebook=True, horizon=RULEBOOK_HORIZON,
+                        value_weight=config.train_weight, explore=config.explore)
             start = time.perf_counter()
             run_phase(args, scenarios=traffic, progress=False)
             write_text(run / WALL, json.dumps({"wall_s": time.perf_counter() - start}) + "\n")
