@@ -217,8 +217,8 @@ def _field(frame: Mapping, name: str, who: str):
 
 
 def frame_vehicles(others: Mapping[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
-    """The ids (N,) and fields (C, N, FRAME_FIELDS' order) of the vehicles of a frame, checked: the
-    monitor reads the ego's others with it, the fleet every vehicle."""
+    """The ids (N,) and fields (C, N), in FRAME_FIELDS' order, of the vehicles of a frame, checked:
+    the monitor reads the ego's others with it, the fleet every vehicle."""
     if not others:
         return np.zeros(0, dtype=np.int64), np.zeros((len(FRAME_FIELDS), 0))
     if "id" not in others:

@@ -66,6 +66,8 @@ def test_tiny_experiment_writes_results_and_figures(tiny):
     for t in results["targets"]:  # every target a row of the page, as results.json has it
         assert f"| {t['target']} | {'yes' if t['met'] else '**no**'} | {t['detail']} |" in text
     assert any(line.startswith("seed 1: weight") for line in lines)
+    trained = json.loads((out / "seeds" / "0" / "critics" / "R_I6" / "config.json").read_text())
+    assert (trained["steps"], trained["rollout"]) == (64, 64)  # a phase shorter than a rollout: one of its steps
 
 
 @pytest.mark.slow
@@ -142,6 +144,34 @@ def test_a_resumed_experiment_reports_its_time_as_a_lower_bound(tiny, tmp_path):
     assert again["resumed"] is True and again["timings"]["stages_in_one_process_s"] == pytest.approx(sum(stages))
     [t] = [t for t in again["targets"] if t["target"].startswith("training and evaluation")]
     assert not t["met"] and t["detail"].startswith("at least")
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("tiny_experiment")
+def test_critics_found_trained_count_their_own_training_time(tiny, tmp_path):
+    import shutil
+    from dataclasses import replace
+
+    from stlkit.learning.experiment import TIMINGS, run
+
+    out, config, results, _ = tiny
+    part = tmp_path / "part"
+    shutil.copytree(out, part)
+    for name in ("results.json", TIMINGS):
+        (part / name).unlink()
+    stage = part / "seeds" / "0" / "result.json"
+    seed0 = json.loads(stage.read_text())
+    seed0["wall_s"]["training"] = 0.0  # as a stage that found its critics trained times it
+    stage.write_text(json.dumps(seed0))
+    again = run(replace(config, out=part), log=lambda line: None)
+    stages = [json.loads(p.read_text())["wall_s"] for p in (part / "baselines").glob("*.json")]
+    stages += [sum(json.loads(p.read_text())["wall_s"].values()) for p in (part / "seeds").glob("*/result.json")]
+    phases = sum(t["wall_s"] for t in seed0["training"].values())
+    assert phases > 0
+    assert again["resumed"] is True
+    assert again["timings"]["stages_in_one_process_s"] == pytest.approx(sum(stages) + phases)
+    [t] = [t for t in again["targets"] if t["target"].startswith("training and evaluation")]
+    assert not t["met"] and "critics' training times" in t["detail"]
 
 
 # --------------------------------------------------------------------------- statistics by hand

@@ -243,6 +243,14 @@ def test_hard_braking_happens_in_front_of_a_follower():
 
 # --- options ------------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("warm_up", [0.0, 10.0, 60.0])
+def test_the_warm_up_is_simulated_before_the_recording(warm_up):
+    simulated_s = []
+    config = GeneratorConfig(duration=2.0, seed=1, warm_up=warm_up)
+    generate_recording(config, progress=simulated_s.append)
+    assert sum(simulated_s) == pytest.approx(2 * (warm_up + 2.0))  # both directions, in 0.2 s steps
+
+
 @pytest.mark.parametrize("bad", [
     {"lanes": 4}, {"lanes": 1}, {"lanes": 2.0}, {"duration": 0.0}, {"duration": float("nan")},
     {"density": 0.0}, {"density": -3.0}, {"density": float("inf")}, {"truck_share": 1.5}, {"slow_trucks": -0.1},
