@@ -7,6 +7,9 @@ the other vehicles where they will be at that time (`Situation.future()`: their 
 replay, or a prediction) — reduced to one value per candidate. All B × P states become one
 batched graph and one forward pass, so the cost of a cycle is that of the critic on B × P states.
 The planner adds -weight · V, so higher values are better.
+
+The planner asks its critics one after the other about the same candidates; critics that value
+the same points with as many layers share one state graph (`shared_graph`), built once a cycle.
 """
 
 from __future__ import annotations
@@ -18,8 +21,8 @@ from typing import Sequence
 import numpy as np
 
 from stlkit.learning.checkpoint import load_checkpoint, load_critic
-from stlkit.learning.critic import Critic, evaluate
-from stlkit.learning.graph import StateBatch
+from stlkit.learning.critic import Critic, evaluate_graph
+from stlkit.learning.graph import Graph, StateBatch, build_graph
 from stlkit.planner.lattice import Candidates
 from stlkit.planner.plan import Situation
 
@@ -62,12 +65,35 @@ class CriticCost:
     def __call__(self, c: Candidates, situation: Situation) -> np.ndarray:
         if len(c) == 0:
             return np.zeros(0)
-        v = evaluate(self.critic, self.states(c, situation)).reshape(len(c), len(self.points))  # (B, P)
+        g = shared_graph(self, c, situation)
+        v = evaluate_graph(self.critic, g).reshape(len(c), len(self.points))  # (B, P)
         if self.reduce == "mean":
             return v.mean(axis=1)
         if self.reduce == "min":
             return v.min(axis=1)
         return v[:, -1]
+
+
+#: The last graph built: (candidates, situation, points, hops) and the graph, held so that the
+#: objects compared by identity cannot be freed and their ids reused.
+_last: tuple[tuple, Graph] | None = None
+
+
+def shared_graph(cost: CriticCost, c: Candidates, situation: Situation) -> Graph:
+    """The state graph of `cost`'s states along the candidates, built once for the critics that ask in turn.
+
+    A graph depends on the candidates, the situation, the points valued and the critic's number
+    of layers (the hops it keeps), and on nothing else, so the next critic asking about the same
+    objects with the same points and layers gets the same graph: three critics cost one graph a
+    cycle instead of three (about a fifth of their time).
+    """
+    global _last
+    key = (c, situation, tuple(cost.points.tolist()), len(cost.critic.convs))
+    if _last is not None and _last[0][0] is c and _last[0][1] is situation and _last[0][2:] == key[2:]:
+        return _last[1]
+    g = build_graph(cost.states(c, situation), hops=key[3])
+    _last = (key, g)
+    return g
 
 
 def load_critic_cost(run_dir_or_checkpoint: str | os.PathLike, weight_name: str | None = None) -> CriticCost:

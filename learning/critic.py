@@ -144,5 +144,10 @@ def evaluate(critic: Critic, states: StateBatch) -> np.ndarray:
     """V of every state, (B,) float64, without gradients: the planner's value cost is -w V."""
     if len(states) == 0:
         return np.zeros(0)
-    g = build_graph(states, hops=len(critic.convs)).to(next(critic.parameters()).device)
-    return critic(g).double().cpu().numpy()
+    return evaluate_graph(critic, build_graph(states, hops=len(critic.convs)))
+
+
+@torch.inference_mode()
+def evaluate_graph(critic: Critic, g: Graph) -> np.ndarray:
+    """V of every state of a built graph (B,) float64, without gradients; critics of as many layers may share it."""
+    return critic(g.to(next(critic.parameters()).device)).double().cpu().numpy()

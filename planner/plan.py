@@ -72,7 +72,7 @@ class Plan:
     feasibility: Feasibility
     collisions: Collisions
     rules: RuleEvaluation | None  # of the chosen trajectory (batch of one), when the rules are costed
-    costed: np.ndarray  # (B,) bool: every term was evaluated (valid and not ruled out by the bound)
+    costed: np.ndarray  # (B,) bool: every term was evaluated (valid, not ruled out by the bound, within the budget)
 
     @property
     def trajectory(self) -> Candidates:
@@ -141,9 +141,10 @@ class Planner:
 
         idx = np.flatnonzero(valid)  # (V,)
         pool = c.take(idx)
-        parts = evaluate(pool, terms)  # name → (V,)
-        base = np.sum(list(parts.values()), axis=0) if parts else np.zeros(len(idx))
         bounded = self.value_budget is not None and bool(critic_names)
+        # With a budget the critics value only the candidates it leaves choosable (V_b,), not every valid one.
+        parts = evaluate(pool, [t for t in terms if not bounded or t.name not in critic_names])  # name → (V,)
+        base = np.sum(list(parts.values()), axis=0) if parts else np.zeros(len(idx))
         rules = None
         if self.rules is not None:
             rules, done = self._rules_best_first(pool, base, situation, everyone=bounded)
@@ -151,13 +152,15 @@ class Planner:
             parts["rules"] = np.where(done, rule_cost, np.nan)
         else:
             rule_cost, scores, done = np.zeros(len(idx)), None, np.ones(len(idx), dtype=bool)
-        total_v = np.where(done, base + rule_cost, np.inf)  # (V,)
         ranks = scores if self.rulebook_mode else None
         allowed = done
         if bounded:
-            plain = total_v - sum(parts[n] for n in critic_names)  # (V,) the cost without the critics
+            plain = base + rule_cost  # (V,) the cost without the critics
             without = best(ranks, plain, self.tolerance, allowed=done)
             allowed = done & (plain <= plain[without] + self.value_budget)
+            parts = self._value_within(parts, pool, allowed, [t for t in terms if t.name in critic_names])
+            base = np.sum([v for n, v in parts.items() if n != "rules"], axis=0)
+        total_v = np.where(allowed, base + rule_cost, np.inf)  # (V,)
         pick = best(ranks, total_v, self.tolerance, allowed=allowed)
         chosen = int(idx[pick])
 
@@ -167,13 +170,33 @@ class Planner:
         breakdown = {}
         for name, v in parts.items():
             breakdown[name] = np.full(B, np.nan)
-            breakdown[name][idx] = np.where(done, v, np.nan)
+            breakdown[name][idx] = np.where(done, v, np.nan)  # a critic's is NaN outside the budget too
         costed = np.zeros(B, dtype=bool)
-        costed[idx] = done
+        costed[idx] = allowed
         trajectory = c.take(chosen)
         selection = Selection(chosen, False, trajectory, valid, total, breakdown,
                               {n: float(v[chosen]) for n, v in breakdown.items()})
         return Plan(selection, c, feas, coll, None if rules is None else _pick(rules, pick), costed)
+
+    @staticmethod
+    def _value_within(parts: dict[str, np.ndarray], pool: Candidates, allowed: np.ndarray,
+                      critic_terms: list[CostTerm]) -> dict[str, np.ndarray]:
+        """`parts` with the critics' terms added, valued on the `allowed` candidates only (NaN elsewhere).
+
+        The rule cost stays last and every other term keeps its place, so that a candidate's total
+        sums its terms in the order it did when every valid candidate was valued: the same total,
+        bit for bit, at a fraction of the critics' cost (about 60 % of the valid candidates lie
+        within the budget of the experiment's learned planner).
+        """
+        k = np.flatnonzero(allowed)  # (V_b,)
+        values = evaluate(pool.take(k), critic_terms)  # name → (V_b,)
+        rules = parts.pop("rules", None)
+        for name, v in values.items():
+            parts[name] = np.full(len(allowed), np.nan)
+            parts[name][k] = v
+        if rules is not None:
+            parts["rules"] = rules
+        return parts
 
     def critic_names(self) -> list[str]:
         """The names of the critics' cost terms, as `terms` names them."""

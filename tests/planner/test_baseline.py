@@ -13,7 +13,7 @@ from stlkit.planner.rules_cost import RuleCost
 from stlkit.planner.sim import EnvConfig, ReplayEnv, rollout
 from stlkit.planner.truck_and_sign import truck_and_sign
 from stlkit.traffic.generator import GeneratorConfig
-from stlkit.traffic.rulebook import compare
+from stlkit.traffic.rulebook import best, compare
 from tests.recordings import generated
 
 
@@ -117,7 +117,8 @@ def _stops(c, situation):
 @pytest.mark.parametrize("rulebook_mode", [False, True])
 def test_a_value_budget_bounds_what_the_critics_buy_by_the_other_terms(situations, rulebook_mode):
     """The choice with critics costs, by every term but theirs, at most the budget more than the
-    choice without them; among those candidates the critics decide; no budget: they decide alone."""
+    choice without them; among those candidates the critics decide, and only those are valued;
+    no budget: they decide alone."""
     budget, weight = 40.0, 1e4
     plain = baseline(rulebook_mode=rulebook_mode)
     unbounded = replace(plain, critics=[(_stops, weight)])
@@ -127,19 +128,50 @@ def test_a_value_budget_bounds_what_the_critics_buy_by_the_other_terms(situation
         without, free, held = plain.plan(s), unbounded.plan(s), bounded.plan(s)
         if without.selection.fallback:
             continue
-        assert held.costed.sum() == held.selection.valid.sum()  # the budget needs every candidate's rule cost
-        other = held.selection.total - held.selection.breakdown["value_0"]  # (B,) the cost without the critic
+        valid, parts = held.selection.valid, held.selection.breakdown
+        assert np.isfinite(parts["rules"][valid]).all()  # the budget needs every valid candidate's rule cost
+        other = sum(v for n, v in parts.items() if n != "value_0")  # (B,) the cost without the critic
         ref = without.selection.index
         assert other[ref] == pytest.approx(without.selection.total[ref])
         if rulebook_mode:  # the rule book still comes first
             assert (held.rules.scores[0] <= without.rules.scores[0] + 1e-6).all()
-        within = held.selection.valid & (other <= other[ref] + budget)
+        within = valid & (other <= other[ref] + budget)
         assert within[held.selection.index]
+        # The critic is asked about the candidates within the budget, and about no other.
+        np.testing.assert_array_equal(held.costed, within)
+        np.testing.assert_array_equal(np.isfinite(parts["value_0"]), within)
+        np.testing.assert_allclose(parts["value_0"][within], -weight * _stops(held.candidates, s)[within])
         speed = held.candidates.s_d[:, -1]
         assert speed[held.selection.index] == pytest.approx(speed[within].min()) or rulebook_mode
         assert free.trajectory.s_d[0, -1] <= held.trajectory.s_d[0, -1] + 1e-9
         slower += free.trajectory.s_d[0, -1] < held.trajectory.s_d[0, -1] - 1.0
     assert slower  # unbounded, the critic slowed the ego further than the budget lets it
+
+
+def test_valuing_only_the_candidates_within_the_budget_chooses_as_valuing_every_one(situations):
+    """The reference values every valid candidate, as the planner did before it valued only those
+    within the budget, and applies the budget and the rule book to the totals by hand."""
+    budget, weight = 40.0, 1e4
+    for rulebook_mode in (False, True):
+        held_planner = replace(baseline(rulebook_mode=rulebook_mode), critics=[(_stops, weight)], value_budget=budget)
+        compared = 0
+        for s in situations[::3]:
+            held = held_planner.plan(s)
+            if held.selection.fallback:
+                continue
+            idx = np.flatnonzero(held.selection.valid)  # (V,)
+            pool = held.candidates.take(idx)
+            rules = held_planner.rules.evaluate(pool, s.history, s.others, s.road)
+            parts = held.selection.breakdown
+            plain = sum(v[idx] for n, v in parts.items() if n not in ("value_0", "rules")) + rules.cost  # (V,)
+            ranks = rules.scores if rulebook_mode else None
+            without = best(ranks, plain, held_planner.tolerance)
+            within = plain <= plain[without] + budget
+            total = plain - weight * _stops(pool, s)  # every valid candidate valued
+            pick = best(ranks, total, held_planner.tolerance, allowed=within)
+            assert idx[pick] == held.selection.index
+            compared += 1
+        assert compared > 3
 
 
 @pytest.mark.parametrize("budget", [-1.0, float("nan"), float("inf")])
