@@ -49,7 +49,19 @@ def goal(episodes: Sequence[dict]) -> np.ndarray:
     return np.array([bool(e["goal_reached"]) for e in episodes], bool)
 
 
-OUTCOMES = {**{r: (lambda eps, r=r: broken(eps, r)) for r in RULES}, "ego_at_fault": at_fault, "goal": goal}
+def goal_kept(episodes: Sequence[dict]) -> np.ndarray:
+    """(n,) bool: the goal reached with every rule kept and no collision the ego caused.
+
+    Why: a goal bought with a violation counts as a goal in `goal`, so a planner that breaks a
+    rule to get through (passing a crawling car on the right, say) reaches more goals than one
+    that waits; this outcome counts only the goals a rule-abiding driver reaches.
+    """
+    clean = ~np.logical_or.reduce([broken(episodes, r) for r in RULES]) & ~at_fault(episodes)
+    return goal(episodes) & clean
+
+
+OUTCOMES = {**{r: (lambda eps, r=r: broken(eps, r)) for r in RULES}, "ego_at_fault": at_fault, "goal": goal,
+            "goal_kept": goal_kept}
 
 
 def share(k: int, n: int) -> dict:

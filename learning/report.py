@@ -10,7 +10,8 @@ from pathlib import Path
 from stlkit.traffic.files import write_text
 
 RULE_NAMES = {"R_G1": "safe distance", "R_I6": "no overtaking: rightmost lane", "R_I2": "not faster than the left"}
-OUTCOME_NAMES = {**RULE_NAMES, "ego_at_fault": "ego-at-fault collisions", "goal": "goal reached"}
+OUTCOME_NAMES = {**RULE_NAMES, "ego_at_fault": "ego-at-fault collisions", "goal": "goal reached",
+                 "goal_kept": "goal reached, every rule kept, no ego-at-fault collision"}
 
 
 def _num(v, fmt: str = "{:.3f}") -> str:
@@ -76,15 +77,15 @@ def markdown(r: dict, figures: str = "figures") -> str:
 
     lines += ["## Every planner on the held-out episodes", "",
               "Episodes broken or ended, k / n (share [Wilson 95 %]).", "",
-              "| planner | R_G1 | R_I6 | R_I2 | ego-at-fault collisions | other collisions | goal reached |",
-              "|---|---|---|---|---|---|---|"]
+              "| planner | R_G1 | R_I6 | R_I2 | ego-at-fault collisions | other collisions | goal reached | goal reached, "
+              "every rule kept |", "|---|---|---|---|---|---|---|---|"]
     for name, x in s["planners"].items():
-        lines.append(f"| {name} | " + " | ".join(_share(x[o]) for o in ("R_G1", "R_I6", "R_I2", "ego_at_fault",
-                                                                          "other_collisions", "goal")) + " |")
+        columns = ("R_G1", "R_I6", "R_I2", "ego_at_fault", "other_collisions", "goal", "goal_kept")
+        lines.append(f"| {name} | " + " | ".join(_share(x[o]) if o in x else "–" for o in columns) + " |")
     lines += [""]
 
     lines += ["## Learned against the rule-book baseline, paired", "",
-              "b: episodes the learned planner breaks (or, for the goal, reaches) and the rule-book baseline does "
+              "b: episodes the learned planner breaks (or, for a goal, reaches) and the rule-book baseline does "
               "not; c: the other way round. Exact McNemar p; the difference of shares, learned − rule-book, in "
               "percentage points with a 95 % bootstrap interval over episodes within seeds.", "",
               "| outcome | learned | rule-book | b | c | McNemar p | difference [95 %] | per seed (learned vs rule-book) |",

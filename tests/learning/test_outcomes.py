@@ -28,6 +28,14 @@ def test_counts_by_hand():
     assert (c["R_I6"]["k"], c["R_I6"]["n"], c["R_I6"]["share"]) == (2, 4, 0.5)
     assert c["ego_at_fault"]["k"] == 1 and c["other_collisions"]["k"] == 1 and c["goal"]["k"] == 3
     assert c["R_G1"]["k"] == 0 and c["R_G1"]["wilson"][0] == 0.0
+    assert c["goal_kept"]["k"] == 2  # the first broke R_I6; a collision the ego did not cause keeps it
+
+
+def test_a_goal_counts_as_kept_only_without_a_violation_or_a_collision_of_the_ego():
+    eps = [episode(), episode(g1=True), episode(i2=True), episode(i6=True), episode(fault=True),
+           episode(other=True), episode(goal=False)]
+    assert counts(eps)["goal_kept"]["k"] == 2
+    assert counts(eps)["goal"]["k"] == 6
 
 
 def test_pairs_count_discordant_episodes_per_seed_and_pooled():
