@@ -714,19 +714,39 @@ def ship(run_dir: Path, dest: Path = SHIPPED, phases: tuple[str, ...] = PHASES) 
         if missing:
             raise UsageError(f"{src}: no finished training phase to ship (missing {', '.join(missing)})")
         dst.mkdir(parents=True, exist_ok=True)
-        for name in SHIPPED_FILES[1:]:
-            shutil.copyfile(src / name, dst / name)
-            written.append(dst / name)
-        written.append(save_half(src / "critic.pt", dst / "critic.pt"))
+        config = portable(json.loads((src / "config.json").read_text()), Path(run_dir))
+        write_text(dst / "config.json", json.dumps(config, indent=2) + "\n")
+        shutil.copyfile(src / "metrics.csv", dst / "metrics.csv")
+        written += [dst / "config.json", dst / "metrics.csv"]
+        written.append(save_half(src / "critic.pt", dst / "critic.pt", Path(run_dir)))
     return written
 
 
-def save_half(src: Path, dst: Path) -> Path:
-    """The checkpoint at `src` rewritten at `dst` with float16 weights and no optimizer state."""
+def portable(config: dict, run_dir: Path) -> dict:
+    """A training run's configuration with its output folder relative to the experiment's folder.
+
+    Why: the folder the experiment ran in is a path of the machine that ran it, which the package
+    must not carry; within the experiment (`seeds/<seed>/critics/<rule>`) it still says where the
+    critic came from.
+    """
+    out = config.get("out")
+    if out is None:
+        return config
+    try:
+        rel = Path(out).resolve().relative_to(Path(run_dir).resolve())
+    except ValueError:
+        rel = Path(*Path(out).parts[-4:])  # not inside it: the seed and rule part alone
+    return {**config, "out": rel.as_posix()}
+
+
+def save_half(src: Path, dst: Path, run_dir: Path | None = None) -> Path:
+    """The checkpoint at `src` rewritten at `dst` with float16 weights and no optimizer state (and, given the
+    experiment's folder, its configuration `portable`)."""
     from stlkit.learning.checkpoint import load_checkpoint, restore, save_checkpoint
     from stlkit.learning.critic import Critic
 
     ck = load_checkpoint(src)
     critic = Critic(**ck["critic"])
     restore(ck, critic)
-    return save_checkpoint(dst, critic.half(), None, step=ck["step"], config=ck["config"], rng=ck["rng"])
+    config = ck["config"] if run_dir is None else portable(ck["config"], run_dir)
+    return save_checkpoint(dst, critic.half(), None, step=ck["step"], config=config, rng=ck["rng"])

@@ -77,6 +77,7 @@ def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
 
     from stlkit.errors import UsageError
     from stlkit.learning.agent import load_critic_cost
+    from stlkit.learning.checkpoint import load_checkpoint
     from stlkit.learning.experiment import run, ship
 
     out, config, results, _ = tiny
@@ -96,6 +97,12 @@ def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
     assert (meta["scenarios"], meta["seed"], meta["held_out"]) == (4, 3, 0.5)
     cost = load_critic_cost(tmp_path / "critics" / "R_I6")
     assert cost.name == "value_R_I6"
+    # No shipped file names the folder the experiment ran in, a path of this machine.
+    for f in files:
+        assert str(out).encode() not in f.read_bytes() and str(tmp_path).encode() not in f.read_bytes(), f
+    assert json.loads((tmp_path / "critics" / "R_I6" / "config.json").read_text())["out"] == \
+        f"seeds/{seed}/critics/R_I6"
+    assert load_checkpoint(tmp_path / "critics" / "R_I6" / "critic.pt")["config"]["out"] == f"seeds/{seed}/critics/R_I6"
     assert (meta["complete"], meta["finished_seeds"], meta["backup"]) == (True, [0, 1], "best")
 
 
