@@ -50,6 +50,25 @@ def one_state(c, situation, b, k) -> StateBatch:
                       other_length=f.length[None], other_width=f.width[None], other_present=f.present[None, :, k])
 
 
+def test_critics_asking_about_the_same_candidates_share_one_graph(critic, fan, env):
+    """The second critic of a cycle reuses the first one's graph, and values as it would alone; other
+    points, another number of layers, other candidates or another situation build their own."""
+    from stlkit.learning.agent import shared_graph
+
+    c, situation = fan
+    torch.manual_seed(1)
+    other = Critic(value_scale=100.0).eval()
+    first, second = CriticCost(critic, name="value_R_I6"), CriticCost(other, name="value_R_G1")
+    g = shared_graph(first, c, situation)
+    assert shared_graph(second, c, situation) is g
+    alone = evaluate(other, second.states(c, situation)).reshape(len(c), -1).mean(axis=1)
+    np.testing.assert_array_equal(second(c, situation), alone)
+    assert shared_graph(CriticCost(critic, points=(5, 10)), c, situation) is not g
+    assert shared_graph(CriticCost(Critic(layers=2).eval()), c, situation) is not g
+    assert shared_graph(first, c.take(np.arange(10)), situation) is not g
+    assert shared_graph(first, c, env.situation()) is not g
+
+
 def test_values_equal_evaluating_the_states_one_by_one(critic, fan):
     c, situation = fan
     assert len(c) == 375  # level 1

@@ -106,23 +106,33 @@ def test_a_finished_experiment_reruns_from_its_stages_and_ships(tiny, tmp_path):
     assert (meta["complete"], meta["finished_seeds"], meta["backup"]) == (True, [0, 1], "best")
 
 
+def stopped_copy(out, tmp_path, removed):
+    """A copy of the tiny experiment's folder with the files `removed` (relative paths) gone, as a run stopped before them."""
+    import shutil
+
+    part = tmp_path / "part"
+    shutil.copytree(out, part)
+    for name in removed:
+        (part / name).unlink()
+    return part
+
+
 @pytest.mark.slow
 @pytest.mark.xdist_group("tiny_experiment")
 def test_an_unfinished_experiment_ships_the_best_of_its_finished_seeds(tiny, tmp_path):
-    import shutil
-
     from stlkit.errors import UsageError
     from stlkit.learning.experiment import ship
 
     out, _, results, _ = tiny
-    part = tmp_path / "part"
-    shutil.copytree(out, part)
-    (part / "results.json").unlink()
     other = 1 - results["shipped_seed"]
-    (part / "seeds" / str(other) / "result.json").unlink()  # the better seed finished, the other did not
+    # the better seed finished, the other did not
+    part = stopped_copy(out, tmp_path, ["results.json", f"seeds/{other}/result.json"])
     ship(part, tmp_path / "critics")
     meta = json.loads((tmp_path / "critics" / "experiment.json").read_text())
     seed = results["shipped_seed"]
+    # The critics' configurations name the original folder, which this copy is not inside: the seed
+    # and rule part of it is shipped.
+    assert json.loads((tmp_path / "critics" / "R_G1" / "config.json").read_text())["out"] == f"seeds/{seed}/critics/R_G1"
     assert (meta["complete"], meta["finished_seeds"], meta["training_seed"], meta["targets"]) == (False, [seed], seed, [])
     assert meta["critic_weight"] == results["seeds"][str(seed)]["weight"]
     (part / "seeds" / str(seed) / "result.json").unlink()
@@ -133,17 +143,14 @@ def test_an_unfinished_experiment_ships_the_best_of_its_finished_seeds(tiny, tmp
 @pytest.mark.slow
 @pytest.mark.xdist_group("tiny_experiment")
 def test_a_resumed_experiment_reports_its_time_as_a_lower_bound(tiny, tmp_path):
-    import shutil
     from dataclasses import replace
 
     from stlkit.learning.experiment import TIMINGS, run
 
     out, config, results, _ = tiny
     assert results["resumed"] is False
-    part = tmp_path / "part"
-    shutil.copytree(out, part)
-    for name in ("results.json", TIMINGS, "baselines/keep_right_1of2.json"):
-        (part / name).unlink()  # stopped before one baseline part, and before the end
+    # stopped before one baseline part, and before the end
+    part = stopped_copy(out, tmp_path, ["results.json", TIMINGS, "baselines/keep_right_1of2.json"])
     again = run(replace(config, out=part), log=lambda line: None)
     assert again["summary"] == results["summary"]
     stages = [json.loads(p.read_text())["wall_s"] for p in (part / "baselines").glob("*.json")]
@@ -156,16 +163,12 @@ def test_a_resumed_experiment_reports_its_time_as_a_lower_bound(tiny, tmp_path):
 @pytest.mark.slow
 @pytest.mark.xdist_group("tiny_experiment")
 def test_critics_found_trained_count_their_own_training_time(tiny, tmp_path):
-    import shutil
     from dataclasses import replace
 
     from stlkit.learning.experiment import TIMINGS, run
 
     out, config, results, _ = tiny
-    part = tmp_path / "part"
-    shutil.copytree(out, part)
-    for name in ("results.json", TIMINGS):
-        (part / name).unlink()
+    part = stopped_copy(out, tmp_path, ["results.json", TIMINGS])
     stage = part / "seeds" / "0" / "result.json"
     seed0 = json.loads(stage.read_text())
     seed0["wall_s"]["training"] = 0.0  # as a stage that found its critics trained times it
